@@ -207,6 +207,39 @@ pub fn energy_over(
     }
 }
 
+/// Energy of each joint over samples `[start, end]`, in `traj.joints` order: the same
+/// power ([`motor_torque`], [`joint_power`]) and the same trapezoid ([`integrate`]) as
+/// [`energy_over`], one joint at a time. Power is clipped at zero per joint in both, so
+/// the joints' energies add up to [`energy_over`]'s (up to rounding).
+pub fn joint_energies_over(
+    model: &Model,
+    traj: &Trajectory,
+    options: &EnergyOptions,
+    (start, end): (usize, usize),
+) -> Vec<CycleEnergy> {
+    let nq = traj.samples.get(start).map_or(0, |s| s.tau.len());
+    (0..nq)
+        .map(|j| {
+            let powers: Vec<Power> = traj.samples[start..=end]
+                .iter()
+                .map(|s| {
+                    let tm = motor_torque(&model.motor, options, s.tau[j], s.qdd[j]);
+                    joint_power(tm, s.qd[j], options.joule_constant)
+                })
+                .collect();
+            let part =
+                |f: fn(&Power) -> f64| integrate(start, end, traj.dt, |i| f(&powers[i - start]));
+            CycleEnergy {
+                electrical_j: part(|p| p.electrical),
+                joule_j: part(|p| p.joule),
+                mechanical_j: part(|p| p.mechanical),
+                start_s: traj.samples[start].t,
+                end_s: traj.samples[end].t,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
