@@ -1,6 +1,7 @@
 //! The `gaitplan` command line (DESIGN 2a).
 
 pub mod plan;
+pub mod table;
 
 use clap::{Parser, Subcommand};
 

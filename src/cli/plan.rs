@@ -201,6 +201,9 @@ pub fn run(args: &PlanArgs) -> i32 {
         }
     }
     eprint!("{}", summary(&spec.robot, spec.method, &out));
+    if let Some(tables) = super::table::straight_leg_report(&model, &out) {
+        eprint!("\n{tables}");
+    }
     0
 }
 
