@@ -5,6 +5,7 @@ fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
         Command::Plan(args) => gaitplan::cli::plan::run(&args),
+        Command::Sweep(args) => gaitplan::cli::sweep::run(&args),
         Command::Gateway(args) => gaitplan::gateway::run(args).into(),
         Command::Serve(args) => match gaitplan::service::run_serve(args) {
             Ok(()) => 0,

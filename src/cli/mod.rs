@@ -1,6 +1,7 @@
 //! The `gaitplan` command line (DESIGN 2a).
 
 pub mod plan;
+pub mod sweep;
 pub mod table;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +23,9 @@ pub enum Command {
     Serve(crate::service::ServeArgs),
     /// Plan offline: metrics JSON on stdout, a human summary on stderr.
     Plan(PlanArgs),
+    /// The saving of straight-leg walking against baselines of several knee bends, and
+    /// the bend where it reaches zero: JSON on stdout, a table on stderr.
+    Sweep(sweep::SweepArgs),
     /// Print the OpenAPI spec that `serve` serves.
     Openapi,
     /// The reference robot gateway: pull a plan's stream, validate it, write it out.

@@ -33,17 +33,17 @@ fn trajectory_format(path: &Path) -> Result<TrajectoryFormat, String> {
     }
 }
 
-fn print_validation(e: &ValidationError) {
+pub(crate) fn print_validation(e: &ValidationError) {
     eprintln!("gaitplan: invalid request:");
     for f in &e.0 {
         eprintln!("  {}: {}", f.field, f.reason);
     }
 }
 
-/// Reads the request, applies the command-line overrides.
-fn load_request(args: &PlanArgs) -> Result<PlanRequest, String> {
-    let mut req = match &args.request {
-        None => PlanRequest::default_request(),
+/// Reads `--request FILE`, or the default request without one.
+pub(crate) fn read_request(path: Option<&Path>) -> Result<PlanRequest, String> {
+    match path {
+        None => Ok(PlanRequest::default_request()),
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| format!("cannot read the request {}: {e}", path.display()))?;
@@ -52,9 +52,14 @@ fn load_request(args: &PlanArgs) -> Result<PlanRequest, String> {
                     "the request {} is not a valid PlanRequest: {e}",
                     path.display()
                 )
-            })?
+            })
         }
-    };
+    }
+}
+
+/// Reads the request, applies the command-line overrides.
+fn load_request(args: &PlanArgs) -> Result<PlanRequest, String> {
+    let mut req = read_request(args.request.as_deref())?;
     if let Some(m) = args.method {
         req.method = Some(match m {
             MethodArg::StraightLeg => Method::StraightLeg,
@@ -69,6 +74,38 @@ fn load_request(args: &PlanArgs) -> Result<PlanRequest, String> {
         req.robot = Some(r.clone());
     }
     Ok(req)
+}
+
+/// The robot to plan for: `--robot-urdf FILE` (and `req.robot` set to its name) or the
+/// built-in robot `req` names. On failure the message is printed on stderr and the
+/// error is the exit code (2, bad input).
+pub(crate) fn select_model(
+    req: &mut PlanRequest,
+    robot_urdf: Option<&Path>,
+) -> Result<crate::gait::model::Model, i32> {
+    if let Some(path) = robot_urdf {
+        return match load_urdf_robot(path) {
+            Ok(m) => {
+                req.robot = Some(m.name.clone());
+                Ok(m)
+            }
+            Err(e) => {
+                eprintln!("gaitplan: {e}");
+                Err(2)
+            }
+        };
+    }
+    robots::builtin(req.robot_name()).ok_or_else(|| {
+        print_validation(&ValidationError::single(
+            "robot",
+            format!(
+                "unknown robot '{}'; built-in robots: {}",
+                req.robot_name(),
+                robots::builtin_names().join(", ")
+            ),
+        ));
+        2
+    })
 }
 
 /// The model of `--robot-urdf FILE`: a URDF, or a JSON upload body naming one; the
@@ -146,29 +183,9 @@ pub fn run(args: &PlanArgs) -> i32 {
         }
     };
     let mut req = req;
-    let urdf_model = match &args.robot_urdf {
-        None => None,
-        Some(path) => match load_urdf_robot(path) {
-            Ok(m) => {
-                req.robot = Some(m.name.clone());
-                Some(m)
-            }
-            Err(e) => {
-                eprintln!("gaitplan: {e}");
-                return 2;
-            }
-        },
-    };
-    let Some(model) = urdf_model.or_else(|| robots::builtin(req.robot_name())) else {
-        print_validation(&ValidationError::single(
-            "robot",
-            format!(
-                "unknown robot '{}'; built-in robots: {}",
-                req.robot_name(),
-                robots::builtin_names().join(", ")
-            ),
-        ));
-        return 2;
+    let model = match select_model(&mut req, args.robot_urdf.as_deref()) {
+        Ok(m) => m,
+        Err(code) => return code,
     };
     let spec = match req.resolve(&model) {
         Ok(s) => s,
