@@ -5,6 +5,20 @@
 //! - `default_constant_height_plan`: the whole default constant-height plan,
 //!   converged (aim < 0.1 s);
 //! - `sway_stage`: the sway compensation trajectory solved and sampled (aim < 1 ms).
+//!
+//! Straight-leg planning (issue 3), always through `planner::plan`:
+//! - `straight_leg/plan_100_iterations/steps=10`: the default straight-leg request held
+//!   at exactly 100 iterations (a tolerance it cannot meet), its baseline held at 100
+//!   too; throughput in sample-iterations (samples x 100), so the time per element is
+//!   one straight-leg sample-iteration *with* its baseline's sample-iteration and both
+//!   dynamics passes (aim <= 5 us);
+//! - `straight_leg/constant_height_plan_100_iterations`: the same request as a
+//!   constant-height plan, so that the difference of the two is the straight-leg loop
+//!   alone (the prelude prints that difference per sample-iteration, timed directly);
+//! - `straight_leg/plan_100_iterations/steps=4|20`: the same at other walk lengths, so a
+//!   reader sees the cost per sample-iteration stay flat: linear in samples x iterations;
+//! - `straight_leg/default_plan`: the default straight-leg plan, converged, with its
+//!   baseline (aim < 0.22 s).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use gaitplan::gait::convergence::{self, NoHooks};
@@ -14,7 +28,115 @@ use gaitplan::gait::spec::Method;
 use gaitplan::gait::sway;
 use gaitplan::request::PlanRequest;
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+/// The default request as `method`, `steps` steps, held at exactly `iterations` outer
+/// iterations when given (a tolerance of 1e-300 m on sum |e_g| is never met).
+fn spec_of(
+    model: &gaitplan::gait::Model,
+    method: Method,
+    steps: u32,
+    iterations: Option<u32>,
+) -> gaitplan::gait::PlanSpec {
+    let mut req = PlanRequest::default_request();
+    req.method = Some(method);
+    req.gait.as_mut().unwrap().steps = Some(steps);
+    if let Some(n) = iterations {
+        req.options = Some(gaitplan::request::PlanOptions {
+            max_iterations: Some(n),
+            tolerance: Some(1e-300),
+            ..Default::default()
+        });
+    }
+    req.resolve(model).expect("valid request")
+}
+
+/// Plans `spec` and checks that a fixed-iteration plan ran every iteration (and its
+/// baseline too).
+fn plan_fixed(model: &gaitplan::gait::Model, spec: &gaitplan::gait::PlanSpec) -> usize {
+    let out = planner::plan(model, spec, &mut |_| true).unwrap();
+    let n = spec.options.max_iterations;
+    assert_eq!(out.metrics.iterations, n, "the plan stopped early");
+    if let Some(b) = &out.metrics.baseline {
+        assert_eq!(b.iterations, n, "the baseline stopped early");
+    }
+    out.metrics.samples
+}
+
+/// Least wall time of `runs` calls, s.
+fn least_time(runs: usize, mut f: impl FnMut()) -> f64 {
+    (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn straight_leg_benches(c: &mut Criterion) {
+    let model = hoap1::model();
+    let sl100 = spec_of(&model, Method::StraightLeg, 10, Some(100));
+    let ch100 = spec_of(&model, Method::ConstantHeight, 10, Some(100));
+    let samples = plan_fixed(&model, &sl100) as u64;
+    {
+        let t_sl = least_time(3, || {
+            plan_fixed(&model, &sl100);
+        });
+        let t_ch = least_time(3, || {
+            plan_fixed(&model, &ch100);
+        });
+        let per = |t: f64| t / (samples as f64 * 100.0) * 1e6;
+        eprintln!(
+            "straight-leg plan at 100 iterations (baseline at 100 too): {t_sl:.3} s = {:.3} us per \
+             sample-iteration; constant-height plan at 100: {t_ch:.3} s = {:.3} us; the \
+             straight-leg loop alone: {:.3} us per sample-iteration ({samples} samples; least of 3)",
+            per(t_sl),
+            per(t_ch),
+            per(t_sl - t_ch)
+        );
+        let default = spec_of(&model, Method::StraightLeg, 10, None);
+        let out = planner::plan(&model, &default, &mut |_| true).unwrap();
+        eprintln!(
+            "default straight-leg plan: {} iterations (baseline {}), converged {}",
+            out.metrics.iterations,
+            out.metrics.baseline.as_ref().map_or(0, |b| b.iterations),
+            out.metrics.converged
+        );
+    }
+
+    let mut g = c.benchmark_group("straight_leg");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(10));
+    for steps in [4u32, 10, 20] {
+        let spec = spec_of(&model, Method::StraightLeg, steps, Some(100));
+        let n = plan_fixed(&model, &spec) as u64;
+        g.throughput(Throughput::Elements(n * 100));
+        g.bench_function(format!("plan_100_iterations/steps={steps}"), |b| {
+            b.iter(|| black_box(plan_fixed(&model, &spec)))
+        });
+    }
+    g.throughput(Throughput::Elements(samples * 100));
+    g.bench_function("constant_height_plan_100_iterations", |b| {
+        b.iter(|| black_box(plan_fixed(&model, &ch100)))
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("straight_leg");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
+    let default = spec_of(&model, Method::StraightLeg, 10, None);
+    g.bench_function("default_plan", |b| {
+        b.iter(|| {
+            let out = planner::plan(&model, &default, &mut |_| true).unwrap();
+            assert!(out.metrics.baseline.is_some());
+            black_box(out.metrics.iterations)
+        })
+    });
+    g.finish();
+}
 
 fn default_spec() -> (gaitplan::gait::Model, gaitplan::gait::PlanSpec) {
     let model = hoap1::model();
@@ -106,5 +228,5 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(planner_benches, benches);
+criterion_group!(planner_benches, benches, straight_leg_benches);
 criterion_main!(planner_benches);
