@@ -11,6 +11,9 @@ mod robots;
 mod stream;
 mod trajectory;
 
+// The offline commands' stdout and stderr.
+mod cli;
+
 // Hardening (issue 7): the real binary, killed, loaded and fed bad input.
 mod crash;
 mod dockerfile;
