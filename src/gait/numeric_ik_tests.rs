@@ -283,3 +283,50 @@ fn numeric_ik_inverts_fk_on_a_leg_with_its_hip_joints_permuted() {
         );
     }
 }
+
+#[test]
+fn nearly_straight_legs_are_solved_to_full_precision() {
+    // Straight-leg walking keeps the knees within a few degrees of straight, where the
+    // knee angle is most sensitive to the hip-ankle distance (d bend / d l ~ L / (L1 L2
+    // bend)): a solution accepted at a looser residual shows as a joint glitch.
+    for file in ["robotis_op3.urdf", "nao_v50.urdf", "talos_reduced.urdf"] {
+        let model = import_shared(file).model;
+        let mut rng = Lcg(11);
+        let waist = Isometry3::new(Vector3::new(0.1, 0.0, 0.5), Vector3::new(0.0, 0.0, 0.0));
+        for side in Side::BOTH {
+            let mut worst = (0.0_f64, 0usize);
+            for _ in 0..300 {
+                let mut truth = random_leg(&model, side, &mut rng, 0.0);
+                let bend = rng.range(0.01, 0.08);
+                // Hip yaw 0 as in straight walking: OP3's hip centre is 0.1 mm off the
+                // yaw axis, so a yawed hip moves it and the leg's reach with it.
+                truth[0] = 0.0;
+                let j = &model.joints[model.leg(side).joints[3]];
+                truth[3] = (model.leg(side).axis_sign[3] * bend).clamp(j.lower, j.upper);
+                let target = foot_pose(&model, side, &waist, &truth);
+                // the seed a neighbouring sample gives: a little off in every joint
+                let mut seed = truth;
+                for v in &mut seed {
+                    *v += rng.range(-2e-3, 2e-3);
+                }
+                let (sol, res) = leg_ik_numeric_with_residual(&model, side, &waist, &target, &seed);
+                assert!(!sol.knee_straight, "{file} {side:?} bend {bend}");
+                let dq = (0..6)
+                    .map(|k| (sol.q[k] - truth[k]).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    res.position < 1e-10 && res.orientation < 1e-10 && dq < 1e-6,
+                    "{file} {side:?} bend {bend:.4}: residual {:.2e} m {:.2e} rad, joints off by {dq:.2e} rad after {} iterations",
+                    res.position,
+                    res.orientation,
+                    res.iterations
+                );
+                worst = (worst.0.max(dq), worst.1.max(res.iterations));
+            }
+            eprintln!(
+                "{file} {side:?}: worst joint error {:.2e} rad, {} iterations",
+                worst.0, worst.1
+            );
+        }
+    }
+}
