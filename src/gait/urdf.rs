@@ -518,23 +518,64 @@ const REPAIR_MASS: f64 = 1e-6;
 
 /// Total mass below which a robot is taken to be servo-driven (kg).
 pub const SMALL_ROBOT_MASS_LIMIT: f64 = 20.0;
+/// Total mass below which a servo-driven robot gets the smaller servo class (kg): the
+/// ROBOTIS OP3 (3.1 kg) is built from exactly that servo.
+pub const TINY_ROBOT_MASS_LIMIT: f64 = 4.0;
+
+/// FAULHABER 1524 T 012 SR coreless micromotor, the datasheet motor of
+/// [`super::energy::hoap1_motor`]: rotor inertia, kg m^2, and stall torque, N m.
+const CORELESS_REFERENCE_ROTOR_INERTIA: f64 = 0.56e-7;
+const CORELESS_REFERENCE_STALL_TORQUE: f64 = 6.92e-3;
+
+/// Rotor inertia of a coreless servo motor that the servo's datasheet does not give,
+/// kg m^2: the reference coreless motor's inertia scaled by the ratio of stall torques
+/// at the motor shaft (an estimate; the reported energies at c/2 and 2c and the
+/// motor overrides exist for such assumptions).
+fn coreless_rotor_inertia_estimate(motor_stall_torque: f64) -> f64 {
+    CORELESS_REFERENCE_ROTOR_INERTIA * motor_stall_torque / CORELESS_REFERENCE_STALL_TORQUE
+}
 
 /// Default motor constants by robot size, with where they come from.
 pub fn default_motor(total_mass: f64) -> MotorParams {
-    if total_mass < SMALL_ROBOT_MASS_LIMIT {
+    if total_mass < TINY_ROBOT_MASS_LIMIT {
+        // ROBOTIS Dynamixel XM430-W350 (e-manual): stall 4.1 N m at 12.0 V and 2.3 A,
+        // gear ratio 353.5:1. Terminal resistance from the stall point R = V / I;
+        // torque constant at the output 4.1 / 2.3 N m/A, at the motor / 353.5.
+        let gear = 353.5;
+        let stall = 4.1;
+        let rotor = coreless_rotor_inertia_estimate(stall / gear);
+        MotorParams {
+            torque_constant: stall / 2.3 / gear,
+            resistance: 12.0 / 2.3,
+            gear_ratio: gear,
+            rotor_inertia: rotor,
+            source: format!(
+                "default for robots under {TINY_ROBOT_MASS_LIMIT} kg: ROBOTIS Dynamixel XM430-W350 class servo \
+                 (e-manual: stall 4.1 N m at 12 V, 2.3 A, gear 353.5:1; R = 12 V / 2.3 A, \
+                 K_t = 4.1 / 2.3 / 353.5 N m/A); rotor inertia {rotor:.2e} kg m^2 is an estimate, not on the \
+                 datasheet: the FAULHABER 1524 SR coreless motor's 0.56 g cm^2 scaled by stall torque at the \
+                 motor shaft ({:.1} mN m against 6.92 mN m)",
+                stall / gear * 1e3
+            ),
+        }
+    } else if total_mass < SMALL_ROBOT_MASS_LIMIT {
         // ROBOTIS Dynamixel XM540-W270 (e-manual): stall 10.6 N m at 12.0 V and 4.4 A,
         // 2.409 N m/A at the output, gear ratio 272.5:1. Terminal resistance from the
         // stall point R = V / I; motor torque constant K_t = 2.409 / 272.5.
+        let gear = 272.5;
+        let rotor = coreless_rotor_inertia_estimate(10.6 / gear);
         MotorParams {
-            torque_constant: 2.409 / 272.5,
+            torque_constant: 2.409 / gear,
             resistance: 12.0 / 4.4,
-            gear_ratio: 272.5,
-            rotor_inertia: 1.0e-6,
+            gear_ratio: gear,
+            rotor_inertia: rotor,
             source: format!(
-                "default for robots under {SMALL_ROBOT_MASS_LIMIT} kg: ROBOTIS Dynamixel XM540-W270 class servo \
-                 (e-manual: stall 10.6 N m at 12 V, 4.4 A, 2.409 N m/A, gear 272.5:1; R = 12 V / 4.4 A, \
-                 K_t = 2.409 / 272.5); rotor inertia 1e-6 kg m^2 is an estimate for its coreless motor \
-                 (not on the datasheet)"
+                "default for robots of {TINY_ROBOT_MASS_LIMIT} kg to {SMALL_ROBOT_MASS_LIMIT} kg: ROBOTIS Dynamixel \
+                 XM540-W270 class servo (e-manual: stall 10.6 N m at 12 V, 4.4 A, 2.409 N m/A, gear 272.5:1; \
+                 R = 12 V / 4.4 A, K_t = 2.409 / 272.5); rotor inertia {rotor:.2e} kg m^2 is an estimate, not on \
+                 the datasheet: the FAULHABER 1524 SR coreless motor's 0.56 g cm^2 scaled by stall torque at \
+                 the motor shaft ({:.1} mN m against 6.92 mN m)",
+                10.6 / gear * 1e3
             ),
         }
     } else {
@@ -1852,3 +1893,7 @@ fn foot_geometry(
 #[cfg(test)]
 #[path = "urdf_tests.rs"]
 pub(crate) mod tests;
+
+#[cfg(test)]
+#[path = "urdf_plan_tests.rs"]
+mod plan_tests;

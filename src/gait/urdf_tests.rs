@@ -17,17 +17,23 @@ pub(crate) fn shared_urdf(file: &str) -> String {
     })
 }
 
-/// Foot geometry the URDFs do not state (collision elements were stripped). OP3: sole
-/// depth 0.0305 m from ROBOTIS' kinematics code (robots README); its sole size and the
-/// NAO and TALOS sole sizes are approximate (NAO's from the URDF's FSR and bumper
-/// frames), given the way a user would give them.
+/// Foot geometry the URDFs do not state (collision elements were stripped), given the
+/// way a user would give them (`scripts/urdf_figures.sh` gives the same). OP3: sole
+/// depth 0.0305 m from ROBOTIS' kinematics code (robots README), sole size from MuJoCo
+/// Menagerie's collision boxes; TALOS: the sole rectangle of Gepetto's controllers;
+/// NAO: a guess consistent with the URDF's FSR frames (x -0.030..0.070 m, inside) and
+/// toe bumpers (x 0.0876 m), not a measured outline.
 pub(crate) fn shared_options(file: &str) -> UrdfOptions {
     let foot = match file {
+        // The sole boxes of MuJoCo Menagerie's robotis_op3 model (op3.xml, foot geoms
+        // of l_ank_roll_link: a cross of 0.127 x 0.056 m and 0.114 x 0.078 m, bottom
+        // 0.0305 m below the ankle, centred 0.1 mm behind it and 12.5 mm outward):
+        // the largest rectangle on the ankle line inside them, 0.114 x 0.053 m.
         "robotis_op3.urdf" => FootOptions {
             sole_depth: Some(0.0305),
-            length: Some(0.12),
-            width: Some(0.066), // narrower than the 0.07 m hip spacing
-            center_offset_x: None,
+            length: Some(0.114),
+            width: Some(0.053),
+            center_offset_x: Some(-0.0001),
         },
         "nao_v50.urdf" => FootOptions {
             sole_depth: None, // the URDF's l_sole link gives 0.04511 m
@@ -35,10 +41,12 @@ pub(crate) fn shared_options(file: &str) -> UrdfOptions {
             width: Some(0.088),
             center_offset_x: Some(0.016),
         },
+        // The sole rectangle Gepetto's TALOS controllers use (half length 0.1 m, half
+        // width 0.05 m around leg_*_sole_fix_joint); the URDF's sole is a mesh.
         "talos_reduced.urdf" => FootOptions {
             sole_depth: None, // left_sole_link: 0.107 m
             length: Some(0.20),
-            width: Some(0.13),
+            width: Some(0.10),
             center_offset_x: None,
         },
         other => panic!("no options for {other}"),
@@ -817,11 +825,19 @@ fn a_sole_link_gives_the_sole_depth() {
 
 #[test]
 fn motor_defaults_by_size_and_overrides() {
-    let small = default_motor(3.0);
+    let tiny = default_motor(3.0);
+    let small = default_motor(5.0);
     let large = default_motor(90.0);
+    assert!(tiny.source.contains("XM430-W350"));
     assert!(small.source.contains("XM540-W270") && large.source.contains("353297"));
-    // The small class reproduces its datasheet stall point: K_t G I = 10.6 N m at 4.4 A.
+    // Each servo class reproduces its datasheet stall point: K_t G I = stall torque.
+    assert!((tiny.torque_constant * tiny.gear_ratio * 2.3 - 4.1).abs() < 0.01);
     assert!((small.torque_constant * small.gear_ratio * 4.4 - 10.6).abs() < 0.01);
+    // Rotor inertia estimates scale with the motor's stall torque (the reference
+    // coreless motor: 0.56 g cm^2 at 6.92 mN m).
+    let per_stall = |m: &MotorParams, stall: f64| m.rotor_inertia / (stall / m.gear_ratio);
+    assert!((per_stall(&tiny, 4.1) - 0.56e-7 / 6.92e-3).abs() < 1e-12);
+    assert!((per_stall(&small, 10.6) - 0.56e-7 / 6.92e-3).abs() < 1e-12);
     let opts = UrdfOptions {
         motor: MotorOptions {
             gear_ratio: Some(160.0),

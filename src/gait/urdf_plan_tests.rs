@@ -1,0 +1,152 @@
+//! Issue 8's acceptance tests: straight-legged walking (the default method) for the
+//! real robots of `../shared/robots/`, each next to its own constant-height baseline.
+//! A missing model fails loudly (see [`shared_urdf`]).
+
+use crate::gait::limits::check_joint_limits;
+use crate::gait::model::Model;
+use crate::gait::output::{PlanError, PlanOutput};
+use crate::gait::planner::plan;
+use crate::gait::spec::Method;
+use crate::gait::urdf::tests::{import_shared, scaled_request};
+
+/// Steps of the test gait: two full steps between the half steps, so a walking cycle
+/// (right touch-down to right touch-down) exists for the energy figure.
+const TEST_STEPS: u32 = 6;
+
+/// Least distance of the ZMP from the support polygon's edge, m (issue 3's figure).
+const ZMP_MARGIN_MIN_M: f64 = 0.005;
+
+/// The regular gait a test plans.
+#[derive(Clone, Copy, Debug)]
+enum TestGait {
+    /// The default request's gait (the hoap1-sized default step 0.05 m, swing 0.02 m,
+    /// step width the hip spacing, step period 2 s).
+    Default,
+    /// The gait of [`scaled_request`]: step 0.2 L, swing 0.06 L (NAO: 1 s steps).
+    Scaled,
+}
+
+/// A straight-leg plan of `file` with `gait`, [`TEST_STEPS`] steps.
+///
+/// Which gait each robot gets is what plans today (see the report of issue 8): OP3
+/// converges on the scaled gait but not on the default (its 0.05 m step, 0.23 L,
+/// leaves a one-sample ZMP spike the loop does not remove); TALOS converges on the
+/// default but its waist solve fails on the scaled gait (the COG target height
+/// overshoots what its legs reach).
+fn straight_leg(model: &Model, file: &str, gait: TestGait) -> Result<PlanOutput, PlanError> {
+    let mut req = match gait {
+        TestGait::Default => {
+            let mut r = crate::request::PlanRequest::default_request();
+            r.robot = Some(model.name.clone());
+            r
+        }
+        TestGait::Scaled => scaled_request(model, Method::StraightLeg),
+    };
+    req.gait.as_mut().unwrap().steps = Some(TEST_STEPS);
+    let spec = req
+        .resolve(model)
+        .unwrap_or_else(|e| panic!("{file}: the test request does not resolve: {e}"));
+    assert_eq!(spec.method, Method::StraightLeg, "the default method");
+    plan(model, &spec, &mut |_| true)
+}
+
+/// Converged, the ZMP at least 5 mm inside the support polygon, every joint inside its
+/// position, velocity and effort limits.
+fn assert_plans(file: &str, model: &Model, out: &PlanOutput) {
+    let m = &out.metrics;
+    let b = m
+        .baseline
+        .as_ref()
+        .unwrap_or_else(|| panic!("{file}: a straight-leg plan carries its baseline"));
+    eprintln!(
+        "{file}: {} iterations ({:?}), ZMP error RMS {:.3} mm, margin {:.1} mm, energy/cycle {:?} J against {:?} J, knee torque RMS {:?} against {:?} N m, straight spells/cycle {:?}, torque/limit {:?}",
+        m.iterations,
+        m.stop_reason,
+        m.zmp_error_rms_m * 1e3,
+        m.zmp_margin_min_m * 1e3,
+        m.energy_per_cycle_j,
+        b.energy_per_cycle_j,
+        m.knee_torque_rms_nm,
+        b.knee_torque_rms_nm,
+        m.knee_straight_spells_per_cycle,
+        m.torque_limit_ratio_max,
+    );
+    assert!(m.converged, "{file}: not converged: {:?}", m.stop_reason);
+    assert!(
+        m.zmp_margin_min_m >= ZMP_MARGIN_MIN_M,
+        "{file}: the ZMP comes {:.2} mm from the support polygon's edge (at least {} mm asked)",
+        m.zmp_margin_min_m * 1e3,
+        ZMP_MARGIN_MIN_M * 1e3
+    );
+    // The planner refuses a trajectory that breaks a position or velocity limit; check
+    // the returned one again so a planner that stopped checking fails here.
+    check_joint_limits(model, &out.trajectory)
+        .unwrap_or_else(|e| panic!("{file}: joint limits broken: {e}"));
+    let ratio = m
+        .torque_limit_ratio_max
+        .unwrap_or_else(|| panic!("{file}: no torque figures"));
+    assert!(
+        ratio <= 1.0,
+        "{file}: a joint torque exceeds its effort limit ({ratio:.3} of it)"
+    );
+}
+
+/// What issue 8 asks of OP3 and TALOS: [`assert_plans`], and less electrical energy
+/// per walking cycle than the constant-height baseline.
+fn assert_walks_straight_legged(file: &str, model: &Model, out: &PlanOutput) {
+    assert_plans(file, model, out);
+    let m = &out.metrics;
+    let energy = m
+        .energy_per_cycle_j
+        .unwrap_or_else(|| panic!("{file}: no energy per cycle"));
+    let baseline = m
+        .baseline
+        .as_ref()
+        .and_then(|b| b.energy_per_cycle_j)
+        .unwrap_or_else(|| panic!("{file}: no baseline energy per cycle"));
+    assert!(
+        energy < baseline,
+        "{file}: straight-legged walking takes {energy:.3} J per cycle, the constant-height baseline {baseline:.3} J"
+    );
+}
+
+#[test]
+fn op3_walks_straight_legged_on_less_energy_than_its_baseline() {
+    let file = "robotis_op3.urdf";
+    let model = import_shared(file).model;
+    let out =
+        straight_leg(&model, file, TestGait::Scaled).unwrap_or_else(|e| panic!("{file}: {e}"));
+    assert_walks_straight_legged(file, &model, &out);
+}
+
+#[test]
+fn talos_walks_straight_legged_on_less_energy_than_its_baseline() {
+    let file = "talos_reduced.urdf";
+    let model = import_shared(file).model;
+    let out =
+        straight_leg(&model, file, TestGait::Default).unwrap_or_else(|e| panic!("{file}: {e}"));
+    assert_walks_straight_legged(file, &model, &out);
+}
+
+/// NAO's hip yaw-pitch joint is shared by both legs; the import locks it (see
+/// `nao_imports_with_its_coupled_hip_locked`), leaving each leg five joints. A plan
+/// either walks (converged, ZMP margin, limits; issue 8 asks no energy saving of NAO,
+/// and with the default servo it has none) or fails with an error that names the locked joint
+/// and says why the leg cannot follow.
+#[test]
+fn nao_walks_straight_legged_or_says_its_coupled_hip_is_in_the_way() {
+    let file = "nao_v50.urdf";
+    let model = import_shared(file).model;
+    match straight_leg(&model, file, TestGait::Scaled) {
+        Ok(out) => assert_plans(file, &model, &out),
+        Err(e) => {
+            let e = e.to_string();
+            eprintln!("{file}: {e}");
+            assert!(
+                (e.contains("'LHipYawPitch' is locked") || e.contains("'RHipYawPitch' is locked"))
+                    && e.contains("cannot take the commanded foot pose"),
+                "{file}: the error does not explain itself by the coupled hip yaw-pitch joint: {e}"
+            );
+        }
+    }
+}
