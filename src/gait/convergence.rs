@@ -474,6 +474,8 @@ fn kinematics_pass(
         let poses = &mut state.poses[t * NBODIES..(t + 1) * NBODIES];
         let mut done = false;
         let mut residual = f64::INFINITY;
+        let mut gain = 1.0_f64;
+        let mut prev_res = f64::INFINITY;
         for _ in 0..MAX_NEWTON_STEPS {
             let mut clamped = false;
             if cfg.stretched_knee {
@@ -515,6 +517,21 @@ fn kinematics_pass(
             );
             state.newton_evaluations += 1;
             let err = target - cog;
+            // The Jacobian was measured once, at the first sample; near straight knees
+            // the COG's dependence on the waist differs, and full steps can cycle
+            // between the Eq. 21 clamp and free z. Halve the step when the error (x, y
+            // only where clamped: there z is the clamp's) grew; regrow it otherwise.
+            let r = if clamped {
+                err.xy().norm()
+            } else {
+                err.norm()
+            };
+            gain = if r > prev_res {
+                (gain * 0.5).max(1.0 / 64.0)
+            } else {
+                (gain * 1.5).min(1.0)
+            };
+            prev_res = r;
             state.waist[t] = waist;
             state.cog[t] = cog.into();
             if clamped {
@@ -526,18 +543,18 @@ fn kinematics_pass(
                     done = true;
                     break;
                 }
-                let step = solver.jinv_xy * exy;
+                let step = solver.jinv_xy * exy * gain;
                 p.x += step.x;
                 p.y += step.y;
                 // Let z try to follow the target again; the clamp decides next step.
-                p.z += (solver.jinv * err).z;
+                p.z += (solver.jinv * err).z * gain;
             } else {
                 residual = err.norm();
                 if residual < COG_TOLERANCE {
                     done = true;
                     break;
                 }
-                p += solver.jinv * err;
+                p += solver.jinv * err * gain;
             }
         }
         if !done {

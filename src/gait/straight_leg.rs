@@ -26,7 +26,9 @@
 // Index loops over per-sample arrays read like the equations.
 #![allow(clippy::needless_range_loop)]
 
-use super::convergence::{LoopConfig, LoopHooks, LoopInputs, LoopState, refresh_bodies, run};
+use super::convergence::{
+    LoopConfig, LoopHooks, LoopInputs, LoopOutcome, LoopState, refresh_bodies, run,
+};
 use super::dynamics::{DynamicsReport, evaluate, load_sharing};
 use super::kinematics::{BodySet, solve_leg};
 use super::knee_index::{ksi_from_axis, kti_quasi_static_from_axis, weighted_by_share};
@@ -193,11 +195,22 @@ pub const DELTA_P_X_WEIGHT: f64 = 0.0;
 
 /// Distance below the highest reach at which the COG target height is capped, m: keeps
 /// the Eq. 21 clamp (where the knee stretches exactly) from switching on and off
-/// between neighbouring samples.
-pub const HEIGHT_MARGIN: f64 = 2e-5;
+/// between neighbouring samples. Near full reach the knee bend goes as
+/// sqrt(2 delta (L1 + L2) / (L1 L2)), so 25 um leave hoap1's knee about 1.8 deg bent,
+/// inside the 2 deg of "straight" (DESIGN 2). At 15 um and below the hoap1 default plan
+/// stops converging (the ZMP error settles near 2 mm RMS).
+pub const HEIGHT_MARGIN: f64 = 2.5e-5;
 
-/// Half-width of the moving windows of [`smooth_lower_envelope`], samples.
-pub const ENVELOPE_HALF_WIDTH: usize = 15;
+/// Half-widths of the moving windows of [`smooth_lower_envelope`] that
+/// [`plan_straight_leg`] tries in turn, samples: the first whose loop converges gives
+/// the plan. The running minimum spans +-3h. At 5 ms samples and h = 2 (+-30 ms) the
+/// waist follows the reach cap's double-support peak and mid-stance plateau closely
+/// (hoap1 default request: 27 iterations, knee straight in 9 % of stance, knee torque
+/// RMS -56 % against the baseline; h = 15 gives 25 iterations, 7.7 %, -44 %). The
+/// close envelope leaves the knee near straight for longer, where the waist solve is
+/// stiffest, and on TALOS and NAO that solve then fails; h = 15 (+-225 ms) converges
+/// on every shipped and shared robot tested (see `urdf_plan_tests`).
+pub const ENVELOPE_HALF_WIDTHS: [usize; 2] = [2, 15];
 
 /// Whether the target height is the reach cap itself (the knee as straight as the
 /// smooth envelope allows) rather than the Delta P_min / -Delta H field.
@@ -246,6 +259,8 @@ pub struct StraightLegHooks<'a> {
     smoothed: Vec<f64>,
     scratch: Vec<f64>,
     knee: Vec<f64>,
+    /// Half-width of the [`smooth_lower_envelope`] windows, samples.
+    envelope_half_width: usize,
     /// Samples whose waist the knee acceleration limit changed in the last pass.
     pub limited_samples: usize,
 }
@@ -288,6 +303,7 @@ impl<'a> StraightLegHooks<'a> {
             smoothed: Vec::new(),
             scratch: Vec::new(),
             knee: Vec::new(),
+            envelope_half_width: ENVELOPE_HALF_WIDTHS[ENVELOPE_HALF_WIDTHS.len() - 1],
             limited_samples: 0,
         }
     }
@@ -594,7 +610,7 @@ impl LoopHooks for StraightLegHooks<'_> {
         }
         smooth_lower_envelope(
             &self.field_x,
-            ENVELOPE_HALF_WIDTH,
+            self.envelope_half_width,
             &mut self.smoothed,
             &mut self.scratch,
         );
@@ -644,34 +660,60 @@ pub fn plan_straight_leg(
     add_dynamics(model, &mut baseline_traj, &mut baseline_metrics)?;
 
     let prepared = baseline.prepared;
-    let mut state = LoopState::new(baseline.state.cog_target.clone());
     let cfg = LoopConfig {
         stretched_knee: true,
         waist_z_tolerance: Some(WAIST_Z_TOLERANCE),
         ..constant_height_config(spec, Stage::StraightLeg)
     };
-    let mut hooks = StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
-    let outcome = run(
-        model,
-        &prepared.bodies,
-        &prepared.inputs,
-        &mut state,
-        &cfg,
-        &mut hooks,
-        progress,
-    )?;
-    let (mut traj, offset) = finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
-    check_joint_limits(model, &traj)?;
-    let mut metrics = kinematic_metrics(
-        model,
-        spec,
-        &prepared.timeline,
-        offset,
-        &traj,
-        &outcome,
-        started.elapsed().as_secs_f64(),
-    );
-    add_dynamics(model, &mut traj, &mut metrics)?;
+    // The closest envelope first; a wider one where its loop fails, does not converge
+    // or leaves a joint outside its limits (see ENVELOPE_HALF_WIDTHS). Cancellation
+    // ends the ladder; the last width's result stands whatever it is.
+    let mut attempt = |half_width: usize| -> Result<(Trajectory, Metrics, LoopOutcome), PlanError> {
+        let mut state = LoopState::new(baseline.state.cog_target.clone());
+        let mut hooks =
+            StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
+        hooks.envelope_half_width = half_width;
+        let outcome = run(
+            model,
+            &prepared.bodies,
+            &prepared.inputs,
+            &mut state,
+            &cfg,
+            &mut hooks,
+            progress,
+        )?;
+        let (mut traj, offset) = finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
+        check_joint_limits(model, &traj)?;
+        let mut metrics = kinematic_metrics(
+            model,
+            spec,
+            &prepared.timeline,
+            offset,
+            &traj,
+            &outcome,
+            started.elapsed().as_secs_f64(),
+        );
+        add_dynamics(model, &mut traj, &mut metrics)?;
+        Ok((traj, metrics, outcome))
+    };
+    let (&widest, closer) = ENVELOPE_HALF_WIDTHS
+        .split_last()
+        .expect("at least one envelope width");
+    let mut result = None;
+    for &half_width in closer {
+        match attempt(half_width) {
+            Ok(done) if done.2.converged => {
+                result = Some(done);
+                break;
+            }
+            Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
+            Ok(_) | Err(_) => {}
+        }
+    }
+    let (traj, mut metrics, outcome) = match result {
+        Some(done) => done,
+        None => attempt(widest)?,
+    };
     metrics.baseline = Some(Box::new(baseline_metrics));
     metrics.compute_s = started.elapsed().as_secs_f64();
     Ok(PlanOutput {

@@ -56,6 +56,11 @@ pub fn multibody_zmp(bodies: &BodySet, poses: &[BodyPose], dt: f64, out: &mut [[
     assert!(n >= 3, "the ZMP needs at least 3 samples");
     let inv_dt = 1.0 / dt;
     let inv_dt2 = inv_dt * inv_dt;
+    // Half-step angular velocities around the centre c: omega_{c-1/2} and omega_{c+1/2}
+    // per body. Consecutive centres share one, so each is computed once.
+    let mut w_lo = [Vector3::zeros(); NBODIES];
+    let mut w_hi = [Vector3::zeros(); NBODIES];
+    let mut centre = usize::MAX;
     for t in 0..n {
         // Central differences around c (the neighbour at the ends).
         let c = t.clamp(1, n - 2);
@@ -64,6 +69,17 @@ pub fn multibody_zmp(bodies: &BodySet, poses: &[BodyPose], dt: f64, out: &mut [[
             &poses[c * NBODIES..(c + 1) * NBODIES],
             &poses[(c + 1) * NBODIES..(c + 2) * NBODIES],
         );
+        if c != centre {
+            for b in 0..NBODIES {
+                w_lo[b] = if c == centre.wrapping_add(1) {
+                    w_hi[b]
+                } else {
+                    half_step_omega(&pm[b].rot, &p0[b].rot, inv_dt)
+                };
+                w_hi[b] = half_step_omega(&p0[b].rot, &pp[b].rot, inv_dt);
+            }
+            centre = c;
+        }
         let here = &poses[t * NBODIES..(t + 1) * NBODIES];
         let mut num_x = 0.0;
         let mut num_y = 0.0;
@@ -79,16 +95,15 @@ pub fn multibody_zmp(bodies: &BodySet, poses: &[BodyPose], dt: f64, out: &mut [[
             num_x += r.x * f - body.mass * r.z * acc.x;
             num_y += r.y * f - body.mass * r.z * acc.y;
             den += f;
-            let w_lo = half_step_omega(&pm[b].rot, &p0[b].rot, inv_dt);
-            let w_hi = half_step_omega(&p0[b].rot, &pp[b].rot, inv_dt);
-            let omega = (w_lo + w_hi) * 0.5;
-            let omega_dot = (w_hi - w_lo) * inv_dt;
-            // I_world v = R I (R^T v)
-            let rot = &here[b].rot;
-            let iw = |v: &Vector3<f64>| {
-                rot.transform_vector(&(body.inertia * rot.inverse_transform_vector(v)))
-            };
-            let ldot = iw(&omega_dot) + omega.cross(&iw(&omega));
+            let omega = (w_lo[b] + w_hi[b]) * 0.5;
+            let omega_dot = (w_hi[b] - w_lo[b]) * inv_dt;
+            // In the body frame (R a x R b = R (a x b)):
+            // Ldot = R (I w_dot_b + w_b x I w_b), with w_b = R^T w, w_dot_b = R^T w_dot.
+            let rot = here[b].rot.to_rotation_matrix();
+            let omega_b = rot.inverse_transform_vector(&omega);
+            let omega_dot_b = rot.inverse_transform_vector(&omega_dot);
+            let ldot =
+                rot * (body.inertia * omega_dot_b + omega_b.cross(&(body.inertia * omega_b)));
             num_x -= ldot.y;
             num_y += ldot.x;
         }

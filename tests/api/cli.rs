@@ -39,7 +39,10 @@ fn plan_prints_only_the_metrics_on_stdout_and_table_one_on_stderr() {
     assert!(out.status.success(), "{stderr}");
     let metrics = only_json(&out);
     let base = &metrics["baseline"];
-    assert!(base.is_object(), "a straight-leg plan has its baseline: {metrics}");
+    assert!(
+        base.is_object(),
+        "a straight-leg plan has its baseline: {metrics}"
+    );
     assert!(metrics["energy_per_cycle_j"].is_f64());
     assert!(stderr.contains("Table I"), "{stderr}");
     assert!(stderr.contains("baseline (40 deg bend)"), "{stderr}");
@@ -50,14 +53,23 @@ fn plan_prints_only_the_metrics_on_stdout_and_table_one_on_stderr() {
         .unwrap_or_else(|| panic!("no energy row in\n{stderr}"));
     let shown = format!("{:.2}", metrics["energy_per_cycle_j"].as_f64().unwrap());
     assert!(row.contains(&shown), "{row} lacks {shown}");
-    assert!(stderr.contains("l_knee") && stderr.contains("total"), "{stderr}");
+    assert!(
+        stderr.contains("l_knee") && stderr.contains("total"),
+        "{stderr}"
+    );
 }
 
 #[test]
 fn sweep_prints_one_json_document_and_rejects_bad_bends() {
     let dir = tempfile::tempdir().unwrap();
     let req = short_request(&dir);
-    let out = run(&["sweep", "--request", req.to_str().unwrap(), "--bends", "40,60"]);
+    let out = run(&[
+        "sweep",
+        "--request",
+        req.to_str().unwrap(),
+        "--bends",
+        "40,60",
+    ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     let report = only_json(&out);
@@ -73,6 +85,9 @@ fn sweep_prints_one_json_document_and_rejects_bad_bends() {
     let bad = run(&["sweep", "--bends", "40,forty"]);
     assert_eq!(bad.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&bad.stderr);
-    assert!(stderr.contains("--bends") && stderr.contains("forty"), "{stderr}");
+    assert!(
+        stderr.contains("--bends") && stderr.contains("forty"),
+        "{stderr}"
+    );
     assert!(bad.stdout.is_empty());
 }
