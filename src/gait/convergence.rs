@@ -521,11 +521,7 @@ fn kinematics_pass(
             // the COG's dependence on the waist differs, and full steps can cycle
             // between the Eq. 21 clamp and free z. Halve the step when the error (x, y
             // only where clamped: there z is the clamp's) grew; regrow it otherwise.
-            let r = if clamped {
-                err.xy().norm()
-            } else {
-                err.norm()
-            };
+            let r = if clamped { err.xy().norm() } else { err.norm() };
             gain = if r > prev_res {
                 (gain * 0.5).max(1.0 / 64.0)
             } else {

@@ -14,12 +14,15 @@
 //! - [`StraightLegHooks`] and [`plan_straight_leg`]: these pieces plugged into the
 //!   convergent calculation of `convergence::run`, after the constant-height baseline.
 //!
-//! Convergence (hoap1 default request, 25 iterations): every leg, the swing leg too,
+//! Convergence (hoap1 default request, 27 iterations): every leg, the swing leg too,
 //! bounds the waist (Eq. 21), and the COG target height is the C2 lower envelope of
-//! that reach cap ([`smooth_lower_envelope`]) moving at most [`MAX_HEIGHT_STEP`] per
-//! iteration. With [`RISE_TO_REACH`] the Delta P_min / -Delta H field is computed
-//! but the cap decides the height: following the field alone oscillated (z flipping
-//! between iterations, the x/y loop never settling) and left the knee 10 deg bent.
+//! that reach cap ([`smooth_lower_envelope`], the closest of
+//! [`ENVELOPE_HALF_WIDTHS`] that converges) moving at most [`MAX_HEIGHT_STEP`] per
+//! iteration. With [`RISE_TO_REACH`] (the shipped setting) the Delta P_min / -Delta H
+//! field of the modified step 4 is not evaluated and the cap alone decides the height:
+//! following the field (the code below, kept for `RISE_TO_REACH = false`) oscillated
+//! (z flipping between iterations, the x/y loop never settling) and left the knee 10
+//! deg bent. The knee indexes are still computed every iteration for the history.
 //!
 //! Frames: world x forward, y left, z up. Units: m, rad, s.
 
