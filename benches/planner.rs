@@ -9,9 +9,12 @@
 //! Straight-leg planning (issue 3), always through `planner::plan`:
 //! - `straight_leg/plan_100_iterations/steps=10`: the default straight-leg request held
 //!   at exactly 100 iterations (a tolerance it cannot meet), its baseline held at 100
-//!   too; throughput in sample-iterations (samples x 100), so the time per element is
-//!   one straight-leg sample-iteration *with* its baseline's sample-iteration and both
-//!   dynamics passes (aim <= 5 us);
+//!   too. A straight-leg loop that does not converge runs once per envelope width
+//!   (`straight_leg::ENVELOPE_HALF_WIDTHS`), so the plan runs 100 baseline iterations
+//!   and 100 x widths straight-leg ones; throughput counts all of them (samples x 100 x
+//!   (1 + widths)), so the time per element is one loop sample-iteration of either kind
+//!   with the dynamics passes spread over them. The prelude prints the straight-leg
+//!   sample-iteration alone (aim <= 5 us);
 //! - `straight_leg/constant_height_plan_100_iterations`: the same request as a
 //!   constant-height plan, so that the difference of the two is the straight-leg loop
 //!   alone (the prelude prints that difference per sample-iteration, timed directly);
@@ -25,6 +28,7 @@ use gaitplan::gait::convergence::{self, NoHooks};
 use gaitplan::gait::hoap1;
 use gaitplan::gait::planner;
 use gaitplan::gait::spec::Method;
+use gaitplan::gait::straight_leg::ENVELOPE_HALF_WIDTHS;
 use gaitplan::gait::sway;
 use gaitplan::request::PlanRequest;
 use std::hint::black_box;
@@ -86,14 +90,17 @@ fn straight_leg_benches(c: &mut Criterion) {
         let t_ch = least_time(3, || {
             plan_fixed(&model, &ch100);
         });
-        let per = |t: f64| t / (samples as f64 * 100.0) * 1e6;
+        let per = |t: f64, iterations: f64| t / (samples as f64 * iterations) * 1e6;
+        let sl_iterations = 100.0 * (1 + ENVELOPE_HALF_WIDTHS.len()) as f64;
         eprintln!(
-            "straight-leg plan at 100 iterations (baseline at 100 too): {t_sl:.3} s = {:.3} us per \
-             sample-iteration; constant-height plan at 100: {t_ch:.3} s = {:.3} us; the \
-             straight-leg loop alone: {:.3} us per sample-iteration ({samples} samples; least of 3)",
-            per(t_sl),
-            per(t_ch),
-            per(t_sl - t_ch)
+            "straight-leg plan at 100 iterations (baseline at 100, the straight-leg loop at 100 \
+             per envelope width, {} widths): {t_sl:.3} s = {:.3} us per sample-iteration; \
+             constant-height plan at 100: {t_ch:.3} s = {:.3} us; the straight-leg loop alone: \
+             {:.3} us per sample-iteration ({samples} samples; least of 3)",
+            ENVELOPE_HALF_WIDTHS.len(),
+            per(t_sl, sl_iterations),
+            per(t_ch, 100.0),
+            per(t_sl - t_ch, 100.0 * ENVELOPE_HALF_WIDTHS.len() as f64)
         );
         let default = spec_of(&model, Method::StraightLeg, 10, None);
         let out = planner::plan(&model, &default, &mut |_| true).unwrap();
@@ -112,7 +119,9 @@ fn straight_leg_benches(c: &mut Criterion) {
     for steps in [4u32, 10, 20] {
         let spec = spec_of(&model, Method::StraightLeg, steps, Some(100));
         let n = plan_fixed(&model, &spec) as u64;
-        g.throughput(Throughput::Elements(n * 100));
+        g.throughput(Throughput::Elements(
+            n * 100 * (1 + ENVELOPE_HALF_WIDTHS.len() as u64),
+        ));
         g.bench_function(format!("plan_100_iterations/steps={steps}"), |b| {
             b.iter(|| black_box(plan_fixed(&model, &spec)))
         });

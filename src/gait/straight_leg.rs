@@ -33,7 +33,7 @@ use super::convergence::{
     LoopConfig, LoopHooks, LoopInputs, LoopOutcome, LoopState, refresh_bodies, run,
 };
 use super::dynamics::{DynamicsReport, evaluate, load_sharing};
-use super::kinematics::{BodySet, solve_leg};
+use super::kinematics::{BodySet, NBODIES, solve_leg};
 use super::knee_index::{ksi_from_axis, kti_quasi_static_from_axis, weighted_by_share};
 use super::limits::check_joint_limits;
 use super::metrics::kinematic_metrics;
@@ -394,14 +394,39 @@ impl<'a> StraightLegHooks<'a> {
         weighted_by_share(v, sharing.share)
     }
 
+    /// The posture of sample `t` as the loop last solved it, read from its body poses
+    /// (no IK): the same [`Posture`] that [`Self::posture`] computes from the waist
+    /// and joints. A body's frame origin is its world COM minus its rotated local COM.
+    fn solved_posture(&self, state: &LoopState, t: usize) -> Posture {
+        let bs = self.bodies;
+        let poses = &state.poses[t * NBODIES..(t + 1) * NBODIES];
+        let mut knee = [(Vector3::zeros(), Vector3::zeros()); 2];
+        let mut lower = [[(0.0, Vector3::zeros()); 3]; 2];
+        for s in 0..2 {
+            for k in 3..6 {
+                let b = 1 + 6 * s + k;
+                lower[s][k - 3] = (bs.bodies[b].mass, poses[b].com);
+            }
+            let shank = &poses[1 + 6 * s + 3];
+            knee[s] = (
+                shank.com - shank.rot * bs.bodies[1 + 6 * s + 3].com,
+                shank.rot * bs.axis[s][3].into_inner(),
+            );
+        }
+        Posture {
+            cog: Vector3::from(state.cog[t]),
+            knee,
+            lower,
+            straight: state.knee_straight[t],
+        }
+    }
+
     /// Means of KSI and quasi-static KTI over the samples of `state`.
     pub fn means(&self, inputs: &LoopInputs, state: &LoopState) -> (Option<f64>, Option<f64>) {
         let mut sums = [0.0; 2];
         let mut counts = [0usize; 2];
         for t in 0..state.len() {
-            let Ok(p) = self.posture(&state.waist[t], &inputs.feet[t], &state.q_leg[t]) else {
-                continue;
-            };
+            let p = self.solved_posture(state, t);
             for (i, which) in [KneeIndex::Ksi, KneeIndex::Kti].into_iter().enumerate() {
                 if let Some(v) = self.index(which, &p, t, inputs.support[t], inputs.zmp_ref[t]) {
                     sums[i] += v;
@@ -892,5 +917,41 @@ mod tests {
         assert!(max_dd <= 1.5 * 2e-3 / 441.0, "{max_dd}");
         smooth_lower_envelope(&[0.25; 40], 10, &mut e, &mut s);
         assert!(e.iter().all(|&v| (v - 0.25).abs() < 1e-15));
+    }
+
+    /// The posture read from the loop's body poses (what the index means use every
+    /// iteration) is the one the IK gives from the same waist and joints.
+    #[test]
+    fn solved_posture_is_the_posture_of_the_solved_waist_and_joints() {
+        use crate::gait::hoap1;
+        use crate::gait::spec::Method;
+        let m = hoap1::model();
+        let mut r = crate::request::PlanRequest::default_request();
+        r.method = Some(Method::ConstantHeight);
+        r.gait.as_mut().unwrap().steps = Some(4);
+        let spec = r.resolve(&m).unwrap();
+        let p = plan_constant_height(&m, &spec, Stage::Baseline, &mut |_| true, Instant::now())
+            .unwrap();
+        let inputs = &p.prepared.inputs;
+        let hooks = StraightLegHooks::new(&m, &p.prepared.bodies, inputs, &spec.options);
+        let mut checked = 0;
+        for t in (0..p.state.len()).step_by(37) {
+            let solved = hooks.solved_posture(&p.state, t);
+            let fresh = hooks
+                .posture(&p.state.waist[t], &inputs.feet[t], &p.state.q_leg[t])
+                .unwrap();
+            assert_relative_eq!(solved.cog, fresh.cog, epsilon = 1e-9);
+            for s in 0..2 {
+                assert_relative_eq!(solved.knee[s].0, fresh.knee[s].0, epsilon = 1e-9);
+                assert_relative_eq!(solved.knee[s].1, fresh.knee[s].1, epsilon = 1e-9);
+                for k in 0..3 {
+                    assert_eq!(solved.lower[s][k].0, fresh.lower[s][k].0);
+                    assert_relative_eq!(solved.lower[s][k].1, fresh.lower[s][k].1, epsilon = 1e-9);
+                }
+            }
+            assert_eq!(solved.straight, fresh.straight);
+            checked += 1;
+        }
+        assert!(checked > 10);
     }
 }
