@@ -4,13 +4,16 @@
 //   GAITPLAN_BIN   path of the gaitplan binary (default <repo>/target/debug/gaitplan)
 //   CHROMIUM       path of the browser (default /usr/bin/chromium)
 //
+// One test uploads ../shared/robots/talos_reduced.urdf (next to the repo) and fails when it
+// is missing.
+//
 // Fails on any console error, uncaught page error, or request to a host other than
 // 127.0.0.1. Screenshots go to <repo>/target/screenshots/.
 
 import { describe, it, before, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
-import { mkdtempSync, mkdirSync, existsSync, rmSync } from "node:fs";
+import { mkdtempSync, mkdirSync, existsSync, readFileSync, rmSync } from "node:fs";
 import { tmpdir } from "node:os";
 import net from "node:net";
 import path from "node:path";
@@ -331,6 +334,72 @@ describe("web viewer", () => {
     await page.getByLabel("Step length (m)").waitFor();
     await page.screenshot({ path: path.join(SHOTS, "form-desktop.png"), fullPage: true });
     for (const f of ["plan-desktop.png", "plan-phone.png"]) assert.ok(existsSync(path.join(SHOTS, f)));
+  });
+
+  it("draws the stick figure from an uploaded URDF model, not hoap1's", async () => {
+    // upload TALOS (the body of scripts/urdf_figures.sh: sole 0.20 x 0.10 m, sole depth from the URDF)
+    const urdfPath = path.resolve(repo, "..", "shared", "robots", "talos_reduced.urdf");
+    assert.ok(existsSync(urdfPath), `shared robot model missing: ${urdfPath} (the test needs ../shared/robots/talos_reduced.urdf next to the repo)`);
+    const name = "talos_browser_test";
+    const up = await fetch(`${base}/api/v1/robots`, {
+      method: "POST", headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ name, urdf: readFileSync(urdfPath, "utf8"), foot: { length: 0.20, width: 0.10 } }),
+    });
+    assert.equal(up.status, 201, `upload of ${urdfPath}: ${await up.clone().text()}`);
+    const robot = await (await fetch(`${base}/api/v1/robots/${name}`)).json();
+    const hoap1 = await (await fetch(`${base}/api/v1/robots/hoap1`)).json();
+    const { thigh_m: thigh, shank_m: shank } = robot.legs.left;
+    const modelRatio = thigh / shank;
+    const hoap1Ratio = hoap1.legs.left.thigh_m / hoap1.legs.left.shank_m;
+    assert.ok(thigh > 0 && shank > 0, `uploaded leg lengths: ${JSON.stringify(robot.legs.left)}`);
+    assert.ok(Math.abs(modelRatio / hoap1Ratio - 1) > 0.05,
+      `the uploaded model's thigh/shank ${modelRatio} must differ from hoap1's ${hoap1Ratio} for this test to discriminate`);
+
+    // a short constant-height plan for it
+    const res = await fetch(`${base}/api/v1/plans`, {
+      method: "POST", headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ robot: name, method: "constant_height", gait: { steps: 4, step_length: 0.03, step_period: 1.0 } }),
+    });
+    assert.equal(res.status, 202, await res.clone().text());
+    const id = (await res.json()).id;
+    let plan;
+    for (let k = 0; k < 900; k++) {
+      plan = await (await fetch(`${base}/api/v1/plans/${id}`)).json();
+      if (["succeeded", "failed", "cancelled"].includes(plan.status)) break;
+      await sleep(200);
+    }
+    assert.equal(plan.status, "succeeded", `plan ${id} for ${name}: ${plan.status}, error ${JSON.stringify(plan.error)}`);
+    assert.equal(plan.request.robot, name);
+
+    // its page: the drawn left leg's hip-knee and knee-ankle lengths
+    await page.goto(`${base}/#/plans/${id}`);
+    await page.locator("figure.walker polyline.leg.left").first().waitFor({ timeout: 60000 });
+    assert.equal(await page.locator("figure.walker").count(), 1, "one walker for a constant-height plan");
+    const drawnLeg = async () => {
+      const pts = await page.locator("figure.walker polyline.leg.left").getAttribute("points");
+      const p = pts.split(" ").map((xy) => xy.split(",").map(Number));
+      assert.equal(p.length, 4, `hip, knee, ankle, sole: ${pts}`);
+      const d = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1]);
+      return { thigh: d(p[0], p[1]), shank: d(p[1], p[2]), pts };
+    };
+    const scrub = page.getByLabel("Time", { exact: true });
+    const tMin = Number(await scrub.getAttribute("min"));
+    const tMax = Number(await scrub.getAttribute("max"));
+    for (const f of [0, 0.3, 0.6]) {
+      const t = tMin + f * (tMax - tMin);
+      await scrub.evaluate((s, v) => { s.value = String(v); s.dispatchEvent(new Event("input", { bubbles: true })); }, t);
+      const leg = await drawnLeg();
+      const ratio = leg.thigh / leg.shank;
+      assert.ok(Math.abs(ratio / modelRatio - 1) <= 0.02,
+        `at t = ${t.toFixed(2)} s the drawn thigh/shank ${ratio.toFixed(4)} (${leg.thigh.toFixed(1)} / ${leg.shank.toFixed(1)} mm) ` +
+        `is not ${name}'s ${modelRatio.toFixed(4)} (${thigh} / ${shank} m) within 2 %: ${leg.pts}`);
+      // and at the model's scale (1 svg unit = 1 mm; the side view drops only the small lateral sway)
+      assert.ok(Math.abs(leg.thigh / (thigh * 1000) - 1) <= 0.02 && Math.abs(leg.shank / (shank * 1000) - 1) <= 0.02,
+        `at t = ${t.toFixed(2)} s the drawn thigh and shank ${leg.thigh.toFixed(1)} / ${leg.shank.toFixed(1)} mm are not ${name}'s ${thigh} / ${shank} m`);
+      assert.ok(Math.abs(ratio / hoap1Ratio - 1) > 0.02,
+        `at t = ${t.toFixed(2)} s the drawn thigh/shank ${ratio.toFixed(4)} is hoap1's ${hoap1Ratio.toFixed(4)}`);
+    }
+    await page.screenshot({ path: path.join(SHOTS, "plan-uploaded-robot.png"), fullPage: true });
   });
 
   it("made no console error and no request to another host", async () => {
