@@ -10,10 +10,11 @@
 //! - `straight_leg/plan_100_iterations/steps=10`: the default straight-leg request held
 //!   at exactly 100 iterations (a tolerance it cannot meet), its baseline held at 100
 //!   too. A straight-leg loop that does not converge runs once per envelope width
-//!   (`straight_leg::ENVELOPE_HALF_WIDTHS`), so the plan runs 100 baseline iterations
-//!   and 100 x widths straight-leg ones; throughput counts all of them (samples x 100 x
-//!   (1 + widths)), so the time per element is one loop sample-iteration of either kind
-//!   with the dynamics passes spread over them. The prelude prints the straight-leg
+//!   (`straight_leg::ENVELOPE_HALF_WIDTHS`), the closer ones for at most
+//!   `CLOSE_ENVELOPE_MAX_ITERATIONS`, so the plan runs 100 baseline iterations and
+//!   [`straight_leg_iterations`] straight-leg ones; throughput counts all of them, so
+//!   the time per element is one loop sample-iteration of either kind with the
+//!   dynamics passes spread over them. The prelude prints the straight-leg
 //!   sample-iteration alone (aim <= 5 us);
 //! - `straight_leg/constant_height_plan_100_iterations`: the same request as a
 //!   constant-height plan, so that the difference of the two is the straight-leg loop
@@ -28,7 +29,7 @@ use gaitplan::gait::convergence::{self, NoHooks};
 use gaitplan::gait::hoap1;
 use gaitplan::gait::planner;
 use gaitplan::gait::spec::Method;
-use gaitplan::gait::straight_leg::ENVELOPE_HALF_WIDTHS;
+use gaitplan::gait::straight_leg::{CLOSE_ENVELOPE_MAX_ITERATIONS, ENVELOPE_HALF_WIDTHS};
 use gaitplan::gait::sway;
 use gaitplan::request::PlanRequest;
 use std::hint::black_box;
@@ -78,6 +79,13 @@ fn least_time(runs: usize, mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// Straight-leg loop iterations of a plan held at `iterations` that never converges:
+/// every envelope width runs, the closer ones at most CLOSE_ENVELOPE_MAX_ITERATIONS.
+fn straight_leg_iterations(iterations: u32) -> u64 {
+    let closer = (ENVELOPE_HALF_WIDTHS.len() - 1) as u64;
+    closer * u64::from(iterations.min(CLOSE_ENVELOPE_MAX_ITERATIONS)) + u64::from(iterations)
+}
+
 fn straight_leg_benches(c: &mut Criterion) {
     let model = hoap1::model();
     let sl100 = spec_of(&model, Method::StraightLeg, 10, Some(100));
@@ -91,16 +99,17 @@ fn straight_leg_benches(c: &mut Criterion) {
             plan_fixed(&model, &ch100);
         });
         let per = |t: f64, iterations: f64| t / (samples as f64 * iterations) * 1e6;
-        let sl_iterations = 100.0 * (1 + ENVELOPE_HALF_WIDTHS.len()) as f64;
+        let sl_iterations = (100 + straight_leg_iterations(100)) as f64;
         eprintln!(
-            "straight-leg plan at 100 iterations (baseline at 100, the straight-leg loop at 100 \
-             per envelope width, {} widths): {t_sl:.3} s = {:.3} us per sample-iteration; \
+            "straight-leg plan at 100 iterations (baseline at 100, the straight-leg loops at {} \
+             over {} envelope widths): {t_sl:.3} s = {:.3} us per sample-iteration; \
              constant-height plan at 100: {t_ch:.3} s = {:.3} us; the straight-leg loop alone: \
              {:.3} us per sample-iteration ({samples} samples; least of 3)",
+            straight_leg_iterations(100),
             ENVELOPE_HALF_WIDTHS.len(),
             per(t_sl, sl_iterations),
             per(t_ch, 100.0),
-            per(t_sl - t_ch, 100.0 * ENVELOPE_HALF_WIDTHS.len() as f64)
+            per(t_sl - t_ch, straight_leg_iterations(100) as f64)
         );
         let default = spec_of(&model, Method::StraightLeg, 10, None);
         let out = planner::plan(&model, &default, &mut |_| true).unwrap();
@@ -120,7 +129,7 @@ fn straight_leg_benches(c: &mut Criterion) {
         let spec = spec_of(&model, Method::StraightLeg, steps, Some(100));
         let n = plan_fixed(&model, &spec) as u64;
         g.throughput(Throughput::Elements(
-            n * 100 * (1 + ENVELOPE_HALF_WIDTHS.len() as u64),
+            n * (100 + straight_leg_iterations(100)),
         ));
         g.bench_function(format!("plan_100_iterations/steps={steps}"), |b| {
             b.iter(|| black_box(plan_fixed(&model, &spec)))

@@ -219,8 +219,17 @@ pub const ENVELOPE_HALF_WIDTHS: [usize; 2] = [2, 15];
 /// smooth envelope allows) rather than the Delta P_min / -Delta H field.
 pub const RISE_TO_REACH: bool = true;
 
-/// Largest change of the COG target height per iteration, m.
-pub const MAX_HEIGHT_STEP: f64 = 5e-4;
+/// Largest change of the COG target height per iteration, m. The waist rises about
+/// 8 mm over the baseline's height (hoap1 default request); at 1 mm an iteration the
+/// rise takes 8 iterations and the plan converges in 19 (27 at 0.5 mm; 2 and 4 mm
+/// overshoot the reach where the knees straighten and take 24 to 26).
+pub const MAX_HEIGHT_STEP: f64 = 1e-3;
+
+/// Iterations a closer envelope than the last of [`ENVELOPE_HALF_WIDTHS`] gets before
+/// the ladder moves on (the request's `max_iterations` when that is lower): a loop
+/// that converges does so within about 40 on every robot tested, and one that does
+/// not would otherwise spend the whole budget before the wider envelope starts.
+pub const CLOSE_ENVELOPE_MAX_ITERATIONS: u32 = 40;
 
 /// A smooth function never above `x`: the running minimum over +-3h samples, then
 /// three running means over +-h samples (a cubic B-spline kernel, so the result is C2
@@ -696,7 +705,13 @@ pub fn plan_straight_leg(
     // The closest envelope first; a wider one where its loop fails, does not converge
     // or leaves a joint outside its limits (see ENVELOPE_HALF_WIDTHS). Cancellation
     // ends the ladder; the last width's result stands whatever it is.
-    let mut attempt = |half_width: usize| -> Result<(Trajectory, Metrics, LoopOutcome), PlanError> {
+    let mut attempt = |half_width: usize,
+                       max_iterations: u32|
+     -> Result<(Trajectory, Metrics, LoopOutcome), PlanError> {
+        let cfg = LoopConfig {
+            max_iterations,
+            ..cfg.clone()
+        };
         let mut state = LoopState::new(baseline.state.cog_target.clone());
         let mut hooks =
             StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
@@ -729,7 +744,10 @@ pub fn plan_straight_leg(
         .expect("at least one envelope width");
     let mut result = None;
     for &half_width in closer {
-        match attempt(half_width) {
+        match attempt(
+            half_width,
+            cfg.max_iterations.min(CLOSE_ENVELOPE_MAX_ITERATIONS),
+        ) {
             Ok(done) if done.2.converged => {
                 result = Some(done);
                 break;
@@ -740,7 +758,7 @@ pub fn plan_straight_leg(
     }
     let (traj, mut metrics, outcome) = match result {
         Some(done) => done,
-        None => attempt(widest)?,
+        None => attempt(widest, cfg.max_iterations)?,
     };
     metrics.baseline = Some(Box::new(baseline_metrics));
     metrics.compute_s = started.elapsed().as_secs_f64();
