@@ -143,6 +143,10 @@ pub struct LoopState {
     pub iteration: u32,
     /// Total Newton evaluations of the waist solve so far (for profiling).
     pub newton_evaluations: u64,
+    /// Per sample, the inverse Jacobian of the COG against the waist position that the
+    /// waist solve has learnt (Broyden updates of the solver's fixed one, kept across
+    /// iterations); empty until the first pass.
+    waist_jinv: Vec<Matrix3<f64>>,
     tri: TridiagonalScratch,
 }
 
@@ -163,6 +167,7 @@ impl LoopState {
             correction: vec![[0.0; 3]; n],
             iteration: 0,
             newton_evaluations: 0,
+            waist_jinv: Vec::new(),
             tri: TridiagonalScratch::default(),
         }
     }
@@ -447,7 +452,9 @@ fn kinematics_pass(
     state: &mut LoopState,
 ) -> Result<(), PlanError> {
     let n = state.len();
-    let first_pass = state.iteration == 0;
+    // A state that has been solved before (the baseline's, for a straight-leg plan)
+    // warm-starts every sample from its own waist.
+    let first_pass = state.waist_jinv.len() != n;
     let mut prev_waist = first_guess;
     for t in 0..n {
         let target = Vector3::from(state.cog_target[t]);
@@ -462,8 +469,14 @@ fn kinematics_pass(
             }
         } else {
             let w = state.waist[t].translation.vector;
-            w + solver.jinv * (target - Vector3::from(state.cog[t]))
+            w + state.waist_jinv[t] * (target - Vector3::from(state.cog[t]))
         };
+        if first_pass {
+            state.waist_jinv.resize(n, solver.jinv);
+        }
+        let mut jinv = state.waist_jinv[t];
+        // The last unclamped evaluation (waist, COG), for the Broyden update.
+        let mut last_free: Option<(Vector3<f64>, Vector3<f64>)> = None;
         let rot = inputs.waist_rot[t];
         let feet = &inputs.feet[t];
         if first_pass && t > 0 {
@@ -546,13 +559,24 @@ fn kinematics_pass(
                 p.z += (solver.jinv * err).z * gain;
             } else {
                 residual = err.norm();
+                if let Some((p_prev, cog_prev)) = last_free {
+                    // "Bad" Broyden update of the inverse: jinv maps the COG change of
+                    // the last step to its waist change exactly.
+                    let dc = cog - cog_prev;
+                    let dc2 = dc.norm_squared();
+                    if dc2 > 1e-24 {
+                        jinv += ((p - p_prev) - jinv * dc) * (dc.transpose() / dc2);
+                    }
+                }
+                last_free = Some((p, cog));
                 if residual < COG_TOLERANCE {
                     done = true;
                     break;
                 }
-                p += solver.jinv * err * gain;
+                p += jinv * err * gain;
             }
         }
+        state.waist_jinv[t] = jinv;
         if !done {
             return Err(PlanError::CogSolve {
                 time_s: inputs.t[t],

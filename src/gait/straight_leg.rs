@@ -712,7 +712,10 @@ pub fn plan_straight_leg(
             max_iterations,
             ..cfg.clone()
         };
-        let mut state = LoopState::new(baseline.state.cog_target.clone());
+        // From the baseline's solved state: its converged COG target is X_g^0, and
+        // its waists and joints warm-start the first pass.
+        let mut state = baseline.state.clone();
+        state.newton_evaluations = 0;
         let mut hooks =
             StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
         hooks.envelope_half_width = half_width;
