@@ -559,9 +559,14 @@ fn kinematics_pass(
                 p.z += (solver.jinv * err).z * gain;
             } else {
                 residual = err.norm();
-                if let Some((p_prev, cog_prev)) = last_free {
+                if let (true, Some((p_prev, cog_prev))) = (cfg.stretched_knee, last_free) {
                     // "Bad" Broyden update of the inverse: jinv maps the COG change of
-                    // the last step to its waist change exactly.
+                    // the last step to its waist change exactly. Straight-leg planning
+                    // only: there the fixed Jacobian is furthest off (near straight
+                    // knees) and the waist moves most between iterations; at constant
+                    // height it is accurate, and per-sample Jacobians would decorrelate
+                    // the samples' residuals (1e-7 m, which the ZMP's second
+                    // differences amplify by 1/dt^2) for no fewer evaluations.
                     let dc = cog - cog_prev;
                     let dc2 = dc.norm_squared();
                     if dc2 > 1e-24 {
