@@ -9,8 +9,8 @@
 //! Straight-leg planning (issue 3), always through `planner::plan`:
 //! - `straight_leg/plan_100_iterations/steps=10`: the default straight-leg request held
 //!   at exactly 100 iterations (a tolerance it cannot meet), its baseline held at 100
-//!   too. A straight-leg loop that does not converge runs once per envelope width
-//!   (`straight_leg::ENVELOPE_HALF_WIDTHS`), the closer ones for at most
+//!   too. A straight-leg loop that does not converge runs once per envelope
+//!   (`straight_leg::ENVELOPES`), the closer ones for at most
 //!   `CLOSE_ENVELOPE_MAX_ITERATIONS`, so the plan runs 100 baseline iterations and
 //!   [`straight_leg_iterations`] straight-leg ones; throughput counts all of them, so
 //!   the time per element is one loop sample-iteration of either kind with the
@@ -29,7 +29,7 @@ use gaitplan::gait::convergence::{self, NoHooks};
 use gaitplan::gait::hoap1;
 use gaitplan::gait::planner;
 use gaitplan::gait::spec::Method;
-use gaitplan::gait::straight_leg::{CLOSE_ENVELOPE_MAX_ITERATIONS, ENVELOPE_HALF_WIDTHS};
+use gaitplan::gait::straight_leg::{CLOSE_ENVELOPE_MAX_ITERATIONS, ENVELOPES};
 use gaitplan::gait::sway;
 use gaitplan::request::PlanRequest;
 use std::hint::black_box;
@@ -80,9 +80,9 @@ fn least_time(runs: usize, mut f: impl FnMut()) -> f64 {
 }
 
 /// Straight-leg loop iterations of a plan held at `iterations` that never converges:
-/// every envelope width runs, the closer ones at most CLOSE_ENVELOPE_MAX_ITERATIONS.
+/// every envelope runs, the closer ones at most CLOSE_ENVELOPE_MAX_ITERATIONS.
 fn straight_leg_iterations(iterations: u32) -> u64 {
-    let closer = (ENVELOPE_HALF_WIDTHS.len() - 1) as u64;
+    let closer = (ENVELOPES.len() - 1) as u64;
     closer * u64::from(iterations.min(CLOSE_ENVELOPE_MAX_ITERATIONS)) + u64::from(iterations)
 }
 
@@ -102,11 +102,11 @@ fn straight_leg_benches(c: &mut Criterion) {
         let sl_iterations = (100 + straight_leg_iterations(100)) as f64;
         eprintln!(
             "straight-leg plan at 100 iterations (baseline at 100, the straight-leg loops at {} \
-             over {} envelope widths): {t_sl:.3} s = {:.3} us per sample-iteration; \
+             over {} envelopes): {t_sl:.3} s = {:.3} us per sample-iteration; \
              constant-height plan at 100: {t_ch:.3} s = {:.3} us; the straight-leg loop alone: \
              {:.3} us per sample-iteration ({samples} samples; least of 3)",
             straight_leg_iterations(100),
-            ENVELOPE_HALF_WIDTHS.len(),
+            ENVELOPES.len(),
             per(t_sl, sl_iterations),
             per(t_ch, 100.0),
             per(t_sl - t_ch, straight_leg_iterations(100) as f64)

@@ -29,6 +29,7 @@ pub mod spec;
 pub mod straight_leg;
 pub mod sway;
 pub mod urdf;
+pub mod waist_height;
 pub mod zmp;
 
 pub use model::{Data, Model, Side};

@@ -17,7 +17,7 @@
 //! Convergence (hoap1 default request, 27 iterations): every leg, the swing leg too,
 //! bounds the waist (Eq. 21), and the COG target height is the C2 lower envelope of
 //! that reach cap ([`smooth_lower_envelope`], the closest of
-//! [`ENVELOPE_HALF_WIDTHS`] that converges) moving at most [`MAX_HEIGHT_STEP`] per
+//! [`ENVELOPES`] that converges) moving at most [`MAX_HEIGHT_STEP`] per
 //! iteration. With [`RISE_TO_REACH`] (the shipped setting) the Delta P_min / -Delta H
 //! field of the modified step 4 is not evaluated and the cap alone decides the height:
 //! following the field (the code below, kept for `RISE_TO_REACH = false`) oscillated
@@ -43,6 +43,7 @@ use super::output::{
 };
 use super::planner::{constant_height_config, finish_trajectory, plan_constant_height};
 use super::spec::{KneeIndex, OptionsSpec, PlanSpec};
+use super::waist_height::{HeightScratch, opening};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::time::Instant;
 
@@ -204,16 +205,63 @@ pub const DELTA_P_X_WEIGHT: f64 = 0.0;
 /// stops converging (the ZMP error settles near 2 mm RMS).
 pub const HEIGHT_MARGIN: f64 = 2.5e-5;
 
-/// Half-widths of the moving windows of [`smooth_lower_envelope`] that
-/// [`plan_straight_leg`] tries in turn, samples: the first whose loop converges gives
-/// the plan. The running minimum spans +-3h. At 5 ms samples and h = 2 (+-30 ms) the
-/// waist follows the reach cap's double-support peak and mid-stance plateau closely
-/// (hoap1 default request: 27 iterations, knee straight in 9 % of stance, knee torque
-/// RMS -56 % against the baseline; h = 15 gives 25 iterations, 7.7 %, -44 %). The
-/// close envelope leaves the knee near straight for longer, where the waist solve is
-/// stiffest, and on TALOS and NAO that solve then fails; h = 15 (+-225 ms) converges
-/// on every shipped and shared robot tested (see `urdf_plan_tests`).
-pub const ENVELOPE_HALF_WIDTHS: [usize; 2] = [2, 15];
+/// How the reach cap becomes the COG target height.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Envelope {
+    /// The [`opening`] of the cap with the downward acceleration bound of
+    /// [`opening_accel_limit`]: exact on the cap's slopes and smooth regions, it
+    /// rounds only the corners where the limiting leg changes (the double-support
+    /// peak) and lets the knee stay straight wherever the cap allows.
+    Opening,
+    /// [`smooth_lower_envelope`] with this half-width, samples: the running minimum
+    /// over +-3h then three means; on a slope it sits 3h samples' worth of the slope
+    /// below the cap.
+    RunningMin(usize),
+}
+
+/// The envelopes [`plan_straight_leg`] tries in turn: the first whose loop converges
+/// (with the joints in their limits) gives the plan. hoap1 default request: the
+/// opening converges in 19 iterations with each knee straight 3 times a walking
+/// cycle and 63 % of stance, knee torque RMS -59 % against the baseline; the running
+/// minimum at h = 2 gave 19 iterations, 1.4 spells, 9 %, -56 %, and at h = 15 (+-225
+/// ms) 25 iterations, 0.6 spells, 7.7 %, -44 %. The wider envelopes are for robots
+/// whose waist solve fails near the closer ones (TALOS on the scaled gait of the URDF
+/// tests: see `urdf_plan_tests`).
+pub const ENVELOPES: [Envelope; 3] = [
+    Envelope::Opening,
+    Envelope::RunningMin(2),
+    Envelope::RunningMin(15),
+];
+
+/// Share of the knee angular acceleration limit (`options.knee_accel_limit`) that
+/// [`opening_accel_limit`] lets the waist's departures from full reach use; the rest
+/// is left to the x, y motion and the corrections of the loop.
+pub const KNEE_ACCEL_SHARE: f64 = 0.4;
+
+/// The downward acceleration bound of [`Envelope::Opening`], m/s^2. Near full reach a
+/// leg with thigh L1 and shank L2 is c theta^2 shorter than L1 + L2, c = L1 L2 / (2
+/// (L1 + L2)), so a waist `delta` below reach bends the knee theta = sqrt(delta / c).
+/// Where the waist leaves the reach with vertical acceleration A (delta = delta_m + A
+/// tau^2 / 2, delta_m = [`HEIGHT_MARGIN`]) the knee's angular acceleration is A / (2 c
+/// theta_m), theta_m = sqrt(delta_m / c). Keeping that within `KNEE_ACCEL_SHARE x
+/// knee_accel_limit` for the leg with the smallest c gives
+/// `A = KNEE_ACCEL_SHARE x knee_accel_limit x 2 sqrt(c delta_m)` (hoap1 at 500
+/// rad/s^2: 0.32 m/s^2; above about 0.8 the knee limiter cuts into the envelope and
+/// the loop fails).
+pub fn opening_accel_limit(model: &Model, knee_accel_limit: f64) -> f64 {
+    let c = Side::BOTH
+        .iter()
+        .map(|&side| {
+            let leg = model.leg(side);
+            leg.thigh * leg.shank / (2.0 * (leg.thigh + leg.shank))
+        })
+        .fold(f64::INFINITY, f64::min);
+    KNEE_ACCEL_SHARE * knee_accel_limit * 2.0 * (c * HEIGHT_MARGIN).sqrt()
+}
+
+/// Bounds of the COG rise per waist rise that scales the waist's headroom into COG
+/// terms (see [`StraightLegHooks`]): the legs' links rise less than the waist.
+pub const COG_PER_WAIST_RANGE: (f64, f64) = (0.5, 1.0);
 
 /// Whether the target height is the reach cap itself (the knee as straight as the
 /// smooth envelope allows) rather than the Delta P_min / -Delta H field.
@@ -225,7 +273,7 @@ pub const RISE_TO_REACH: bool = true;
 /// overshoot the reach where the knees straighten and take 24 to 26).
 pub const MAX_HEIGHT_STEP: f64 = 1e-3;
 
-/// Iterations a closer envelope than the last of [`ENVELOPE_HALF_WIDTHS`] gets before
+/// Iterations an envelope before the last of [`ENVELOPES`] gets before
 /// the ladder moves on (the request's `max_iterations` when that is lower): a loop
 /// that converges does so within about 40 on every robot tested, and one that does
 /// not would otherwise spend the whole budget before the wider envelope starts.
@@ -271,8 +319,14 @@ pub struct StraightLegHooks<'a> {
     smoothed: Vec<f64>,
     scratch: Vec<f64>,
     knee: Vec<f64>,
-    /// Half-width of the [`smooth_lower_envelope`] windows, samples.
-    envelope_half_width: usize,
+    /// How the reach cap becomes the target height.
+    envelope: Envelope,
+    opening_scratch: HeightScratch,
+    /// COG rise per waist rise, the least-squares slope of the COG heights against
+    /// the waist heights between the last two iterations (1 until measured).
+    cog_per_waist: f64,
+    /// Waist and COG heights of the last iteration, m (empty before the first).
+    last_heights: Vec<(f64, f64)>,
     /// Samples whose waist the knee acceleration limit changed in the last pass.
     pub limited_samples: usize,
 }
@@ -315,7 +369,10 @@ impl<'a> StraightLegHooks<'a> {
             smoothed: Vec::new(),
             scratch: Vec::new(),
             knee: Vec::new(),
-            envelope_half_width: ENVELOPE_HALF_WIDTHS[ENVELOPE_HALF_WIDTHS.len() - 1],
+            envelope: ENVELOPES[ENVELOPES.len() - 1],
+            opening_scratch: HeightScratch::default(),
+            cog_per_waist: 1.0,
+            last_heights: Vec::new(),
             limited_samples: 0,
         }
     }
@@ -621,6 +678,25 @@ impl LoopHooks for StraightLegHooks<'_> {
         // so it stays below the cap yet is C2 in time with bounded acceleration, and
         // it moves at most MAX_HEIGHT_STEP per iteration (a trust region: the x/y
         // first loop assumes the height it was computed for).
+        // The COG rises less than the waist (the legs' links rise less): estimate by
+        // how much from the last two iterations, so that the headroom in COG terms
+        // does not overshoot the reach.
+        if self.last_heights.len() == n {
+            let (mut num, mut den) = (0.0, 0.0);
+            for t in 0..n {
+                let (w0, c0) = self.last_heights[t];
+                let dw = state.waist[t].translation.vector.z - w0;
+                num += (state.cog[t][2] - c0) * dw;
+                den += dw * dw;
+            }
+            if den > n as f64 * 1e-12 {
+                let (lo, hi) = COG_PER_WAIST_RANGE;
+                self.cog_per_waist = (num / den).clamp(lo, hi);
+            }
+        }
+        self.last_heights.clear();
+        self.last_heights
+            .extend((0..n).map(|t| (state.waist[t].translation.vector.z, state.cog[t][2])));
         self.field_x.clear();
         for t in 0..n {
             let w = state.waist[t].translation.vector;
@@ -637,7 +713,8 @@ impl LoopHooks for StraightLegHooks<'_> {
                     zmax = zmax.min(z);
                 }
             }
-            let cap = state.cog[t][2] + (zmax - w.z) - HEIGHT_MARGIN;
+            // The margin is the waist's (it sets the knee bend at the cap).
+            let cap = state.cog[t][2] + self.cog_per_waist * (zmax - HEIGHT_MARGIN - w.z);
             let desired = if RISE_TO_REACH {
                 cap
             } else {
@@ -645,12 +722,22 @@ impl LoopHooks for StraightLegHooks<'_> {
             };
             self.field_x.push(desired.min(cap));
         }
-        smooth_lower_envelope(
-            &self.field_x,
-            self.envelope_half_width,
-            &mut self.smoothed,
-            &mut self.scratch,
-        );
+        match self.envelope {
+            Envelope::Opening => {
+                let accel = opening_accel_limit(self.model, self.options.knee_accel_limit);
+                // per sample^2: the parabola -a s^2 has acceleration -2 a / dt^2
+                let a = accel * inputs.dt * inputs.dt / 2.0;
+                opening(&mut self.field_x, a, &mut self.opening_scratch);
+                self.smoothed.clear();
+                self.smoothed.extend_from_slice(&self.field_x);
+            }
+            Envelope::RunningMin(half_width) => smooth_lower_envelope(
+                &self.field_x,
+                half_width,
+                &mut self.smoothed,
+                &mut self.scratch,
+            ),
+        }
         for t in 0..n {
             let step = (self.smoothed[t] - state.cog_target[t][2])
                 .clamp(-MAX_HEIGHT_STEP, MAX_HEIGHT_STEP);
@@ -703,9 +790,9 @@ pub fn plan_straight_leg(
         ..constant_height_config(spec, Stage::StraightLeg)
     };
     // The closest envelope first; a wider one where its loop fails, does not converge
-    // or leaves a joint outside its limits (see ENVELOPE_HALF_WIDTHS). Cancellation
-    // ends the ladder; the last width's result stands whatever it is.
-    let mut attempt = |half_width: usize,
+    // or leaves a joint outside its limits (see ENVELOPES). Cancellation ends the
+    // ladder; the last envelope's result stands whatever it is.
+    let mut attempt = |envelope: Envelope,
                        max_iterations: u32|
      -> Result<(Trajectory, Metrics, LoopOutcome), PlanError> {
         let cfg = LoopConfig {
@@ -718,7 +805,7 @@ pub fn plan_straight_leg(
         state.newton_evaluations = 0;
         let mut hooks =
             StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
-        hooks.envelope_half_width = half_width;
+        hooks.envelope = envelope;
         let outcome = run(
             model,
             &prepared.bodies,
@@ -742,13 +829,11 @@ pub fn plan_straight_leg(
         add_dynamics(model, &mut traj, &mut metrics)?;
         Ok((traj, metrics, outcome))
     };
-    let (&widest, closer) = ENVELOPE_HALF_WIDTHS
-        .split_last()
-        .expect("at least one envelope width");
+    let (&widest, closer) = ENVELOPES.split_last().expect("at least one envelope");
     let mut result = None;
-    for &half_width in closer {
+    for &envelope in closer {
         match attempt(
-            half_width,
+            envelope,
             cfg.max_iterations.min(CLOSE_ENVELOPE_MAX_ITERATIONS),
         ) {
             Ok(done) if done.2.converged => {

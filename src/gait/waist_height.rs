@@ -1,0 +1,208 @@
+//! Smooth upper bounds for the up-and-down waist motion (Section IV, Eq. 21; DESIGN
+//! 1.4): the highest COG height the legs allow at every sample, made smooth enough to
+//! plan with.
+//!
+//! Followed literally, the stretched-knee clamp `min over legs of the reach` has a
+//! corner wherever the limiting leg changes (in double support, at lift-off and
+//! touch-down). At a corner the waist's vertical acceleration is unbounded, so the
+//! multi-body ZMP (Eq. 7, with `g + z''` in its denominator) spikes and the convergent
+//! calculation cannot settle. [`opening`] replaces such a bound by the largest
+//! function below it whose downward acceleration is bounded: a morphological opening
+//! with a parabola, exact and O(n) by [`lower_parabolic_envelope`] (Felzenszwalb and
+//! Huttenlocher's lower envelope of parabolas). A minimum of smooth reach curves has
+//! only concave corners, which the opening rounds; its smooth dips it keeps.
+//!
+//! Units: m, s; "per sample^2" where a curvature is given on the sample grid.
+
+pub fn lower_parabolic_envelope(
+    f: &[f64],
+    a: f64,
+    out: &mut Vec<f64>,
+    vertex: &mut Vec<usize>,
+    bounds: &mut Vec<f64>,
+) {
+    let n = f.len();
+    out.clear();
+    if n == 0 {
+        return;
+    }
+    vertex.clear();
+    vertex.resize(n, 0);
+    bounds.clear();
+    bounds.resize(n + 1, 0.0);
+    let key = |q: usize| f[q] + a * (q * q) as f64;
+    let mut k = 0usize;
+    vertex[0] = 0;
+    bounds[0] = f64::NEG_INFINITY;
+    bounds[1] = f64::INFINITY;
+    for q in 1..n {
+        let mut s;
+        loop {
+            let v = vertex[k];
+            s = (key(q) - key(v)) / (2.0 * a * (q - v) as f64);
+            if s <= bounds[k] && k > 0 {
+                k -= 1;
+            } else {
+                break;
+            }
+        }
+        k += 1;
+        vertex[k] = q;
+        bounds[k] = s;
+        bounds[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for q in 0..n {
+        while bounds[k + 1] < q as f64 {
+            k += 1;
+        }
+        let v = vertex[k];
+        let d = q as f64 - v as f64;
+        out.push(f[v] + a * d * d);
+    }
+}
+
+/// Scratch space of [`opening`].
+#[derive(Clone, Debug, Default)]
+pub struct HeightScratch {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    vertex: Vec<usize>,
+    bounds: Vec<f64>,
+}
+
+/// Samples per input sample at which [`opening`] works: the parabolas' vertices lie on
+/// samples, which leaves a ripple of up to `2a / 8` per (fine) sample^2 on slopes;
+/// working at a quarter of the sample period cuts it 16-fold (to 0.4 um at 2 m/s^2 and
+/// 5 ms), so that the knee, whose angle near straight goes as the square root of the
+/// height below reach, does not turn the ripple into accelerations.
+pub const OPENING_UPSAMPLING: usize = 4;
+
+/// The morphological opening of `x` by the parabola `-a s^2` (per sample^2), in
+/// place: the largest function below `x` that is an upper envelope of such
+/// parabolas, so its curvature is at least `-2a` wherever `x` had less. Where `x`
+/// already curves less it is unchanged up to the ripple of [`OPENING_UPSAMPLING`].
+/// Computed on `x` linearly interpolated at [`OPENING_UPSAMPLING`] points a sample.
+pub fn opening(x: &mut [f64], a: f64, scratch: &mut HeightScratch) {
+    let n = x.len();
+    if n < 2 {
+        return;
+    }
+    let up = OPENING_UPSAMPLING;
+    let fine_a = a / (up * up) as f64;
+    scratch.b.clear();
+    for t in 0..n - 1 {
+        for k in 0..up {
+            let u = k as f64 / up as f64;
+            scratch.b.push(x[t] + u * (x[t + 1] - x[t]));
+        }
+    }
+    scratch.b.push(x[n - 1]);
+    // erosion: min_s x[s] + a (t-s)^2
+    lower_parabolic_envelope(
+        &scratch.b,
+        fine_a,
+        &mut scratch.a,
+        &mut scratch.vertex,
+        &mut scratch.bounds,
+    );
+    // dilation of the erosion: max_s e[s] - a (t-s)^2 = -min_s (-e[s] + a (t-s)^2)
+    scratch.b.clear();
+    scratch.b.extend(scratch.a.iter().map(|v| -v));
+    lower_parabolic_envelope(
+        &scratch.b,
+        fine_a,
+        &mut scratch.a,
+        &mut scratch.vertex,
+        &mut scratch.bounds,
+    );
+    for (t, v) in x.iter_mut().enumerate() {
+        *v = v.min(-scratch.a[t * up]);
+    }
+}
+
+/// The limits [`feasible_heights`] plans for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeightLimits {
+    /// Sample period, s.
+    pub dt: f64,
+    /// Largest downward waist acceleration, m/s^2.
+    pub waist_accel: f64,
+    /// Largest stance-knee angular acceleration, rad/s^2.
+    pub knee_accel: f64,
+    /// Smallest knee bend of any leg, rad.
+    pub knee_margin: f64,
+}
+
+/// The highest waist height per sample that stays below `upper` (m), keeps every leg
+/// at least `limits.knee_margin` from straight, has a downward acceleration of at
+/// most `limits.waist_accel` and keeps each stance knee's acceleration within
+/// `limits.knee_accel` (see the module documentation). `legs[t]` and `stance[t]` give
+/// each leg's reach geometry and whether it is in stance, `[left, right]`. Writes the
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn brute_envelope(f: &[f64], a: f64) -> Vec<f64> {
+        (0..f.len())
+            .map(|t| {
+                (0..f.len())
+                    .map(|s| f[s] + a * (t as f64 - s as f64).powi(2))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn parabolic_envelope_matches_brute_force() {
+        let f: Vec<f64> = (0..200)
+            .map(|i| ((i * 7919) % 101) as f64 * 1e-3 + (i as f64 * 0.05).sin())
+            .collect();
+        let (mut out, mut v, mut b) = (vec![], vec![], vec![]);
+        for a in [1e-4, 0.01, 1.0, 50.0] {
+            lower_parabolic_envelope(&f, a, &mut out, &mut v, &mut b);
+            let brute = brute_envelope(&f, a);
+            for t in 0..f.len() {
+                assert_relative_eq!(out[t], brute[t], epsilon = 1e-12);
+            }
+        }
+        lower_parabolic_envelope(&[3.0], 1.0, &mut out, &mut v, &mut b);
+        assert_eq!(out, vec![3.0]);
+    }
+
+    /// The opening stays below its input, rounds a concave corner to the curvature
+    /// bound and leaves a function that already meets it alone.
+    #[test]
+    fn opening_rounds_concave_corners_only() {
+        let dt = 0.005;
+        let a = 2.0 * dt * dt / 2.0; // 2 m/s^2
+        // a roof: slopes +-0.05 m/s meeting at t = 1 s
+        let roof: Vec<f64> = (0..400)
+            .map(|i| 0.26 - 0.05 * (i as f64 * dt - 1.0).abs())
+            .collect();
+        let mut x = roof.clone();
+        let mut s = HeightScratch::default();
+        opening(&mut x, a, &mut s);
+        assert!(x.iter().zip(&roof).all(|(o, r)| o <= r));
+        for t in 1..x.len() - 1 {
+            let acc = (x[t + 1] - 2.0 * x[t] + x[t - 1]) / (dt * dt);
+            assert!(acc >= -2.0 * (1.0 + 1e-6), "t = {t}: {acc}");
+        }
+        // the rounding depth at the ridge is slope^2 / (2 A) = 0.625 mm
+        assert_relative_eq!(roof[200] - x[200], 0.05f64.powi(2) / 4.0, epsilon = 2e-5);
+        // far from the ridge nothing changes
+        assert_eq!(x[50], roof[50]);
+        // a gentle parabola (0.5 m/s^2 < 2 m/s^2) is already open
+        let gentle: Vec<f64> = (0..400)
+            .map(|i| 0.26 - 0.25 * (i as f64 * dt - 1.0).powi(2))
+            .collect();
+        let mut y = gentle.clone();
+        opening(&mut y, a, &mut s);
+        // (exact up to A (dt / 4)^2 / 8: the parabolas' vertices lie on fine samples)
+        for t in 0..y.len() {
+            assert_relative_eq!(y[t], gentle[t], epsilon = 1.01 * 2.0 * dt * dt / 128.0);
+        }
+    }
+}
