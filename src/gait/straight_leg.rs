@@ -1060,4 +1060,28 @@ mod tests {
         }
         assert!(checked > 10);
     }
+
+    /// Where the waist leaves full reach with the opening's acceleration bound, the
+    /// knee (exact law of cosines, leg vertical) accelerates at the planned share of
+    /// the knee limit: the small-angle formula of `opening_accel_limit` holds.
+    #[test]
+    fn opening_accel_limit_keeps_the_knee_at_its_share_of_the_limit() {
+        let m = crate::gait::hoap1::model();
+        let limit = 500.0;
+        let accel = opening_accel_limit(&m, limit);
+        assert!(accel > 0.2 && accel < 0.5, "{accel}");
+        let leg = m.leg(Side::Left);
+        let (l1, l2) = (leg.thigh, leg.shank);
+        let bend = |tau: f64| {
+            let l = l1 + l2 - (HEIGHT_MARGIN + accel * tau * tau / 2.0);
+            ((l * l - l1 * l1 - l2 * l2) / (2.0 * l1 * l2))
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        let h = 1e-4;
+        let knee_accel = (bend(h) - 2.0 * bend(0.0) + bend(-h)) / (h * h);
+        assert_relative_eq!(knee_accel, KNEE_ACCEL_SHARE * limit, max_relative = 0.02);
+        // and the knee is within the 2 deg of "straight" there
+        assert!(bend(0.0).to_degrees() < 2.0, "{}", bend(0.0).to_degrees());
+    }
 }

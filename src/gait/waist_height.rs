@@ -14,6 +14,9 @@
 //!
 //! Units: m, s; "per sample^2" where a curvature is given on the sample grid.
 
+/// `out[t] = min_s f[s] + a (t - s)^2` over all samples s, exactly, in O(n)
+/// (Felzenszwalb and Huttenlocher's lower envelope of parabolas). `a > 0` per
+/// sample^2. The scratch vectors are resized as needed.
 pub fn lower_parabolic_envelope(
     f: &[f64],
     a: f64,
@@ -120,25 +123,6 @@ pub fn opening(x: &mut [f64], a: f64, scratch: &mut HeightScratch) {
         *v = v.min(-scratch.a[t * up]);
     }
 }
-
-/// The limits [`feasible_heights`] plans for.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct HeightLimits {
-    /// Sample period, s.
-    pub dt: f64,
-    /// Largest downward waist acceleration, m/s^2.
-    pub waist_accel: f64,
-    /// Largest stance-knee angular acceleration, rad/s^2.
-    pub knee_accel: f64,
-    /// Smallest knee bend of any leg, rad.
-    pub knee_margin: f64,
-}
-
-/// The highest waist height per sample that stays below `upper` (m), keeps every leg
-/// at least `limits.knee_margin` from straight, has a downward acceleration of at
-/// most `limits.waist_accel` and keeps each stance knee's acceleration within
-/// `limits.knee_accel` (see the module documentation). `legs[t]` and `stance[t]` give
-/// each leg's reach geometry and whether it is in stance, `[left, right]`. Writes the
 
 #[cfg(test)]
 mod tests {
