@@ -14,10 +14,11 @@
 //! - [`StraightLegHooks`] and [`plan_straight_leg`]: these pieces plugged into the
 //!   convergent calculation of `convergence::run`, after the constant-height baseline.
 //!
-//! Convergence (hoap1 default request, 27 iterations): every leg, the swing leg too,
-//! bounds the waist (Eq. 21), and the COG target height is the C2 lower envelope of
-//! that reach cap ([`smooth_lower_envelope`], the closest of
-//! [`ENVELOPES`] that converges) moving at most [`MAX_HEIGHT_STEP`] per
+//! Convergence (hoap1 default request, 16 iterations): every leg, the swing leg too,
+//! bounds the waist (Eq. 21), and the COG target height is a smooth envelope below
+//! that reach cap (the first of [`ENVELOPES`] whose loop converges: the parabolic
+//! [`opening`] whose acceleration bound keeps the knee within its acceleration limit,
+//! then running-minimum envelopes), moving at most [`MAX_HEIGHT_STEP`] per
 //! iteration. With [`RISE_TO_REACH`] (the shipped setting) the Delta P_min / -Delta H
 //! field of the modified step 4 is not evaluated and the cap alone decides the height:
 //! following the field (the code below, kept for `RISE_TO_REACH = false`) oscillated
@@ -221,10 +222,9 @@ pub enum Envelope {
 
 /// The envelopes [`plan_straight_leg`] tries in turn: the first whose loop converges
 /// (with the joints in their limits) gives the plan. hoap1 default request: the
-/// opening converges in 19 iterations with each knee straight 3 times a walking
-/// cycle and 63 % of stance, knee torque RMS -59 % against the baseline; the running
-/// minimum at h = 2 gave 19 iterations, 1.4 spells, 9 %, -56 %, and at h = 15 (+-225
-/// ms) 25 iterations, 0.6 spells, 7.7 %, -44 %. The wider envelopes are for robots
+/// opening converges with each knee straight 3 times a walking cycle and 64 % of
+/// stance, knee torque RMS -59 % against the baseline; the running minimum at h = 2
+/// gave 1.4 spells, 9 %, -56 %, and at h = 15 (+-225 ms) 0.6 spells, 7.7 %, -44 %. The wider envelopes are for robots
 /// whose waist solve fails near the closer ones (TALOS on the scaled gait of the URDF
 /// tests: see `urdf_plan_tests`).
 pub const ENVELOPES: [Envelope; 3] = [
@@ -267,11 +267,12 @@ pub const COG_PER_WAIST_RANGE: (f64, f64) = (0.5, 1.0);
 /// smooth envelope allows) rather than the Delta P_min / -Delta H field.
 pub const RISE_TO_REACH: bool = true;
 
-/// Largest change of the COG target height per iteration, m. The waist rises about
-/// 8 mm over the baseline's height (hoap1 default request); at 1 mm an iteration the
-/// rise takes 8 iterations and the plan converges in 19 (27 at 0.5 mm; 2 and 4 mm
-/// overshoot the reach where the knees straighten and take 24 to 26).
-pub const MAX_HEIGHT_STEP: f64 = 1e-3;
+/// Largest change of the COG target height per iteration, m: a trust region (the
+/// x, y first loop assumes the height it was computed for). The waist rises about 8
+/// mm over the baseline's height (hoap1 default request). With the opening envelope
+/// the plan converges in 16 iterations at 4 mm (17 at 8 mm, 20 at 2 mm, 23 at 1 mm,
+/// 26 at 0.5 mm); TALOS on the default gait in 20 (42 at 1 mm).
+pub const MAX_HEIGHT_STEP: f64 = 4e-3;
 
 /// Iterations an envelope before the last of [`ENVELOPES`] gets before
 /// the ladder moves on (the request's `max_iterations` when that is lower): a loop
