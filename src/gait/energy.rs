@@ -197,6 +197,16 @@ pub fn energy_over(
         .iter()
         .map(|s| sample_power(&model.motor, options, &s.tau, &s.qd, &s.qdd))
         .collect();
+    energy_of_powers(traj, (start, end), &powers)
+}
+
+/// The energies of samples `[start, end]` from their powers (`powers[i - start]`), by
+/// the trapezoid of [`integrate`].
+fn energy_of_powers(
+    traj: &Trajectory,
+    (start, end): (usize, usize),
+    powers: &[Power],
+) -> CycleEnergy {
     let part = |f: fn(&Power) -> f64| integrate(start, end, traj.dt, |i| f(&powers[i - start]));
     CycleEnergy {
         electrical_j: part(|p| p.electrical),
@@ -227,15 +237,7 @@ pub fn joint_energies_over(
                     joint_power(tm, s.qd[j], options.joule_constant)
                 })
                 .collect();
-            let part =
-                |f: fn(&Power) -> f64| integrate(start, end, traj.dt, |i| f(&powers[i - start]));
-            CycleEnergy {
-                electrical_j: part(|p| p.electrical),
-                joule_j: part(|p| p.joule),
-                mechanical_j: part(|p| p.mechanical),
-                start_s: traj.samples[start].t,
-                end_s: traj.samples[end].t,
-            }
+            energy_of_powers(traj, (start, end), &powers)
         })
         .collect()
 }
