@@ -224,9 +224,10 @@ pub enum Envelope {
 /// (with the joints in their limits) gives the plan. hoap1 default request: the
 /// opening converges with each knee straight 3 times a walking cycle and 64 % of
 /// stance, knee torque RMS -59 % against the baseline; the running minimum at h = 2
-/// gave 1.4 spells, 9 %, -56 %, and at h = 15 (+-225 ms) 0.6 spells, 7.7 %, -44 %. The wider envelopes are for robots
-/// whose waist solve fails near the closer ones (TALOS on the scaled gait of the URDF
-/// tests: see `urdf_plan_tests`).
+/// gave 1.4 spells, 9 %, -56 %, and at h = 15 (+-225 ms) 0.6 spells, 7.7 %, -44 %.
+/// The running minimum is the net under the opening: TALOS on the default request
+/// does not converge with the opening (100 iterations, ZMP error 0.34 mm RMS) and
+/// the ladder's running minimum then converges in 20 (`scripts/urdf_figures.sh`).
 pub const ENVELOPES: [Envelope; 3] = [
     Envelope::Opening,
     Envelope::RunningMin(2),
