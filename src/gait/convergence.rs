@@ -530,10 +530,12 @@ fn kinematics_pass(
             );
             state.newton_evaluations += 1;
             let err = target - cog;
-            // The Jacobian was measured once, at the first sample; near straight knees
-            // the COG's dependence on the waist differs, and full steps can cycle
-            // between the Eq. 21 clamp and free z. Halve the step when the error (x, y
-            // only where clamped: there z is the clamp's) grew; regrow it otherwise.
+            // The Jacobian was measured once, at the first sample (and, in straight-leg
+            // planning, is refined per sample by Broyden updates below only where the
+            // waist is free); near straight knees the COG's dependence on the waist
+            // differs, and full steps can cycle between the Eq. 21 clamp and free z.
+            // Halve the step when the error (x, y only where clamped: there z is the
+            // clamp's) grew; regrow it otherwise.
             let r = if clamped { err.xy().norm() } else { err.norm() };
             gain = if r > prev_res {
                 (gain * 0.5).max(1.0 / 64.0)

@@ -675,12 +675,13 @@ impl LoopHooks for StraightLegHooks<'_> {
         }
         // Keep the new COG height within what every leg (the swing leg too, whose
         // foot moves smoothly, unlike the stance set) reaches: the waist's headroom
-        // to its highest reach moves the COG about as much. The new height is the
-        // smooth lower envelope of min(desired, cap) (see [`smooth_lower_envelope`]),
-        // so it stays below the cap yet is C2 in time with bounded acceleration, and
-        // it moves at most MAX_HEIGHT_STEP per iteration (a trust region: the x/y
-        // first loop assumes the height it was computed for).
-        // The COG rises less than the waist (the legs' links rise less): estimate by
+        // to its highest reach, times the COG rise per waist rise, is the COG's. The
+        // new height is `self.envelope` of min(desired, cap) (see [`Envelope`]), so it
+        // stays below the cap with bounded downward acceleration, and it moves at most
+        // MAX_HEIGHT_STEP per iteration (a trust region: the x/y first loop assumes
+        // the height it was computed for).
+        //
+        // The COG rises less than the waist (the legs' links rise less): measure by
         // how much from the last two iterations, so that the headroom in COG terms
         // does not overshoot the reach.
         if self.last_heights.len() == n {
@@ -772,8 +773,9 @@ pub fn add_dynamics(
 
 /// A straight-leg plan with its constant-height baseline (DESIGN 1.4): the baseline is
 /// planned first (the same plan `--method constant_height` gives), then the
-/// straight-leg loop starts from its converged COG trajectory with the stretched-knee
-/// IK, the knee acceleration limit and the modified step 4.
+/// straight-leg loop starts from its solved state with the stretched-knee IK, the knee
+/// acceleration limit and the modified step 4, once per entry of [`ENVELOPES`] until
+/// one converges.
 pub fn plan_straight_leg(
     model: &Model,
     spec: &PlanSpec,
