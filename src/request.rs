@@ -203,8 +203,15 @@ pub struct PlanOptions {
     pub height_search: Option<HeightSearch>,
     /// Index that drives the waist height (default `ksi`). `height_search: index` only.
     pub index: Option<KneeIndex>,
-    /// Knee angular acceleration limit, rad/s^2 (default 500, as the paper).
+    /// Knee angular acceleration limit, rad/s^2 (default 500, as the paper): every
+    /// knee, stance and swing. Straight-leg plans only.
     pub knee_accel_limit: Option<f64>,
+    /// Knee jerk limit, rad/s^3 (default 1e4: at 5 ms samples the knee's acceleration
+    /// steps by at most a tenth of the 500 rad/s^2 limit per sample). Straight-leg
+    /// plans bound every knee's third differences by it, stance and swing, and bring
+    /// a knee to straight with rate and acceleration going to 0. Straight-leg plans
+    /// only.
+    pub knee_jerk_limit: Option<f64>,
     /// First-loop smoothing (default `correction`).
     pub smoothing: Option<Smoothing>,
     /// k of Eq. 15 (default 0.05).
@@ -251,6 +258,7 @@ pub mod defaults {
     pub const TOLERANCE: f64 = 1e-3;
     pub const BASELINE_KNEE_BEND_DEG: f64 = 40.0;
     pub const KNEE_ACCEL_LIMIT: f64 = 500.0;
+    pub const KNEE_JERK_LIMIT: f64 = crate::gait::spec::DEFAULT_KNEE_JERK_LIMIT;
     pub const SMOOTHING_K: f64 = 0.05;
     pub const SETTLE_S: f64 = 1.0;
     pub const RAMP_S: f64 = 0.0;
@@ -431,6 +439,8 @@ fn resolve_options(c: &mut Checker, method: Method, o: &PlanOptions, model: &Mod
     c.positive("options.tolerance", tolerance, 1.0, "m");
     let knee_accel_limit = o.knee_accel_limit.unwrap_or(defaults::KNEE_ACCEL_LIMIT);
     c.positive("options.knee_accel_limit", knee_accel_limit, 1e6, "rad/s^2");
+    let knee_jerk_limit = o.knee_jerk_limit.unwrap_or(defaults::KNEE_JERK_LIMIT);
+    c.positive("options.knee_jerk_limit", knee_jerk_limit, 1e8, "rad/s^3");
     let smoothing_k = o.smoothing_k.unwrap_or(defaults::SMOOTHING_K);
     c.range("options.smoothing_k", smoothing_k, 0.0, 10.0, "");
     let settle_s = o.settle_s.unwrap_or(defaults::SETTLE_S);
@@ -475,6 +485,7 @@ fn resolve_options(c: &mut Checker, method: Method, o: &PlanOptions, model: &Mod
         height_search: (method == Method::StraightLeg).then(|| o.height_search.unwrap_or_default()),
         index: index_search.then(|| o.index.unwrap_or_default()),
         knee_accel_limit,
+        knee_jerk_limit,
         smoothing: o.smoothing.unwrap_or_default(),
         smoothing_k,
         settle_s,
@@ -724,14 +735,21 @@ fn check_sample_caps(c: &mut Checker, gait: &GaitSpec, o: &OptionsSpec) {
 }
 
 /// The options of the index search apply to `height_search: index` only, and
-/// `height_search` to straight-leg plans only (DESIGN 1.4): one given explicitly where
+/// `height_search` and the knee limits to straight-leg plans only (DESIGN 1.4): one given explicitly where
 /// it does not apply is an error naming it. Returns whether the index search runs.
 fn check_height_search(c: &mut Checker, method: Method, o: &PlanOptions) -> bool {
     let search = match method {
         Method::ConstantHeight => {
-            if o.height_search.is_some() {
+            // (the knee limits shape the straight-leg waist motion; a constant-height
+            // plan has none to shape)
+            let given = [
+                ("options.height_search", o.height_search.is_some()),
+                ("options.knee_accel_limit", o.knee_accel_limit.is_some()),
+                ("options.knee_jerk_limit", o.knee_jerk_limit.is_some()),
+            ];
+            for (field, _) in given.iter().filter(|(_, g)| *g) {
                 c.fail(
-                    "options.height_search",
+                    field,
                     "applies to straight_leg plans only, not to method constant_height".into(),
                 );
             }

@@ -127,6 +127,20 @@ pub struct RegularGaitSpec {
     pub turn_per_step: f64,
 }
 
+/// The default knee jerk limit (`options.knee_jerk_limit`), rad/s^3: 1e4. At the
+/// default 5 ms sample period the knee's acceleration then steps by at most 50 rad/s^2
+/// per sample, a tenth of the 500 rad/s^2 acceleration limit, so the knee takes at
+/// least 10 samples (50 ms) to build up to the limit: no one-sample acceleration step
+/// for a gear train or a tracking controller. The issue asks for no looser than 2e4
+/// (a fifth of the limit per sample); 1e4 is half that, and on hoap1's default plan it
+/// keeps the knee torque saving (the tighter the bound, the more the knee stays bent
+/// ahead of a straight spell, see `pattern::joint_limiter`).
+pub const DEFAULT_KNEE_JERK_LIMIT: f64 = 1e4;
+
+fn default_knee_jerk_limit() -> f64 {
+    DEFAULT_KNEE_JERK_LIMIT
+}
+
 /// Planner options, resolved (units in each field's doc).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct OptionsSpec {
@@ -148,6 +162,9 @@ pub struct OptionsSpec {
     pub index: Option<KneeIndex>,
     /// rad/s^2
     pub knee_accel_limit: f64,
+    /// rad/s^3 (absent in specs stored before it existed: the default).
+    #[serde(default = "default_knee_jerk_limit")]
+    pub knee_jerk_limit: f64,
     pub smoothing: Smoothing,
     /// k of Eq. 15 / Eq. 19.
     pub smoothing_k: f64,
@@ -336,7 +353,7 @@ mod tests {
             "method": "constant_height",
             "options": {
                 "dt": 0.005, "max_iterations": 100, "tolerance": 1e-4, "com_height": 0.2,
-                "baseline_knee_bend_deg": 40.0, "knee_accel_limit": 400.0,
+                "baseline_knee_bend_deg": 40.0, "knee_accel_limit": 400.0, "knee_jerk_limit": 2e4,
                 "smoothing": "correction", "smoothing_k": 0.0, "settle_s": 1.0, "ramp_s": 0.0,
                 "zmp_sweep": 0.0, "waist_roll": "fixed"
             }
@@ -389,6 +406,14 @@ mod tests {
         assert_eq!(f.gait, given);
         assert_eq!(f.footsteps.len(), 3);
         assert_eq!(serde_json::to_value(&spec).unwrap(), row);
+        // a row stored before knee_jerk_limit existed gets its default
+        let mut before_jerk = row.clone();
+        before_jerk["options"]
+            .as_object_mut()
+            .unwrap()
+            .remove("knee_jerk_limit");
+        let spec: PlanSpec = serde_json::from_value(before_jerk).unwrap();
+        assert_eq!(spec.options.knee_jerk_limit, DEFAULT_KNEE_JERK_LIMIT);
         let old: PlanSpec =
             serde_json::from_value(spec_json(json!({"footsteps": footsteps()}))).unwrap();
         let GaitSpec::Footsteps(f) = &old.gait else {

@@ -122,6 +122,9 @@ pub struct Tuning {
     /// total 18 % instead of 21 % against the fixed baseline: the shorter ramps roll
     /// the waist faster, and the swing leg's reach holds the plateau lower).
     pub roll_ramp_share: f64,
+    /// Passes of the knee limiter per iteration (limit every knee, move the waist; a
+    /// moved waist bends the other knee too). Default 4.
+    pub knee_limiter_passes: usize,
 }
 
 /// The defaults, fitted on hoap1 (see each field of [`Tuning`]).
@@ -152,6 +155,7 @@ pub const TUNING: Tuning = Tuning {
     closing_share: 1.0,
     roll_reach_slack: 1e-4,
     roll_ramp_share: 0.5,
+    knee_limiter_passes: 8,
 };
 
 impl Default for Tuning {

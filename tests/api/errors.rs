@@ -57,6 +57,14 @@ async fn validation_errors_are_422_with_each_field_and_reason() {
     let cases = [
         (json!({"gait": {"step_length": 2.0}}), "gait.step_length"),
         (json!({"gait": {}, "options": {"dt": 0.5}}), "options.dt"),
+        (
+            json!({"gait": {}, "options": {"knee_jerk_limit": 0.0}}),
+            "options.knee_jerk_limit",
+        ),
+        (
+            json!({"gait": {}, "options": {"knee_jerk_limit": -2e4}}),
+            "options.knee_jerk_limit",
+        ),
         (json!({"gait": {"stpes": 4}}), "gait.stpes"),
         (json!({"gait": {"steps": "ten"}}), "gait.steps"),
         (json!({"robot": "nobody", "gait": {}}), "robot"),

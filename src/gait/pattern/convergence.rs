@@ -238,6 +238,24 @@ pub struct LoopOutcome {
     pub newton_evaluations: u64,
 }
 
+impl LoopOutcome {
+    /// This outcome followed by `next`, a further run of the loop from where this one
+    /// stopped: its iterations are numbered on from this one's last, and it decides
+    /// whether the whole converged.
+    pub fn append(&mut self, next: LoopOutcome) {
+        let offset = self.iterations + 1;
+        self.history.extend(next.history.into_iter().map(|mut r| {
+            r.iteration += offset;
+            r
+        }));
+        self.iterations += next.iterations + 1;
+        self.converged = next.converged;
+        self.stop_reason = next.stop_reason;
+        self.smoothing_bias_bound_m = next.smoothing_bias_bound_m;
+        self.newton_evaluations += next.newton_evaluations;
+    }
+}
+
 /// Scratch of the Thomas solver (reused, so the loop does not allocate).
 #[derive(Clone, Debug, Default)]
 struct TridiagonalScratch {

@@ -12,7 +12,19 @@
 //!   consistent with the limited knee; with bend 0 it is the Eq. 21 highest reach.
 //!
 //! - [`StraightLegHooks`] and [`plan_straight_leg`]: these pieces plugged into the
-//!   convergent calculation of `convergence::run`, after the constant-height baseline.
+//!   convergent calculation of `convergence::run`, after the constant-height baseline,
+//!   in two stages: the height search below, with the stance knees' acceleration
+//!   limit ([`limit_acceleration`]); then, from the converged search, knee shaping:
+//!   every knee, stance and swing, raised to a series within the acceleration limit
+//!   and `options.knee_jerk_limit` ([`super::joint_limiter`]), the waist lowered to
+//!   where each leg has its limited bend, and the first loop run again on x and y
+//!   until it converges. A knee near straight is where the leg length is flat (Eq. 20:
+//!   l = 2L cos(bend/2) for equal links), so a smooth waist brings it to straight at a
+//!   finite rate that stops within a sample; the limited knee arrives with rate and
+//!   acceleration going to 0 instead. A stage of its own because the limiter's output
+//!   is not continuous in its input: inside the search it made the ZMP error grow
+//!   (hoap1: 0.09 mm RMS at iteration 1, 5 mm from iteration 3) and the search fall
+//!   back to the reach ladder.
 //!
 //! The waist height (`options.height_search`, DESIGN 1.4; constants in
 //! [`TUNING`]). Every leg, the swing leg too, bounds the waist (Eq. 21), and the COG
@@ -44,6 +56,7 @@ use super::constant_height::{constant_height_config, finish_trajectory, plan_con
 use super::convergence::{
     LoopConfig, LoopHooks, LoopInputs, LoopOutcome, LoopState, refresh_bodies, run,
 };
+use super::joint_limiter::{SeriesBounds, peak_derivatives, raise_to_bounds};
 use super::waist_height::{HeightScratch, closing, opening};
 use crate::gait::evaluation::dynamics::{add_dynamics, load_sharing};
 use crate::gait::evaluation::knee_index::{
@@ -280,6 +293,8 @@ pub fn smooth_lower_envelope(x: &[f64], h: usize, out: &mut Vec<f64>, scratch: &
 
 /// The straight-leg extensions of the convergent calculation (DESIGN 1.4).
 pub struct StraightLegHooks<'a> {
+    /// Which stage of the straight-leg plan the hooks serve.
+    stage: HookStage,
     model: &'a Model,
     bodies: &'a BodySet,
     options: OptionsSpec,
@@ -308,6 +323,18 @@ pub struct StraightLegHooks<'a> {
     search: Option<IndexSearch>,
     /// The height each sample asked for at the last iteration, COG terms, m.
     desired: Vec<f64>,
+}
+
+/// The two stages of a straight-leg plan's convergent calculation (DESIGN 1.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum HookStage {
+    /// The waist height search (`index` or `reach`), with the stance knees'
+    /// acceleration limit.
+    Search,
+    /// From the converged search: the heights stay, every knee (stance and swing) is
+    /// limited in acceleration and jerk, the waist follows the limited knees, and the
+    /// first loop settles x and y on that.
+    KneeShaping,
 }
 
 /// State of the index search (the modified step 4 made to converge, DESIGN 1.4):
@@ -376,6 +403,7 @@ impl<'a> StraightLegHooks<'a> {
             })
             .collect();
         StraightLegHooks {
+            stage: HookStage::Search,
             model,
             bodies,
             options: options.clone(),
@@ -689,19 +717,19 @@ impl<'a> StraightLegHooks<'a> {
     }
 }
 
-impl LoopHooks for StraightLegHooks<'_> {
-    /// The knee angular acceleration limit (DESIGN 1.4): each leg's knee bend series is
-    /// limited (forward, then backward), and where a stance knee changed the waist
-    /// takes the height at which that knee has its limited bend (the lowest such
-    /// height over the changed stance legs, never above what every stance leg
-    /// reaches); the legs are solved again there and the COG of that posture becomes
-    /// the target's height.
-    fn after_kinematics(
+impl StraightLegHooks<'_> {
+    /// The search stage's knee angular acceleration limit (DESIGN 1.4): each leg's
+    /// knee bend series is limited (forward, then backward), and where a stance knee
+    /// changed the waist takes the height at which that knee has its limited bend (the
+    /// lowest such height over the changed stance legs, never above what every stance
+    /// leg reaches); the legs are solved again there and the COG of that posture
+    /// becomes the target's height.
+    fn limit_stance_acceleration(
         &mut self,
         model: &Model,
         inputs: &LoopInputs,
         state: &mut LoopState,
-    ) -> Result<bool, PlanError> {
+    ) -> Result<(), PlanError> {
         let n = state.len();
         let limit = self.options.knee_accel_limit;
         let mut changed = vec![false; n];
@@ -787,6 +815,131 @@ impl LoopHooks for StraightLegHooks<'_> {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// One pass of the knee limits (DESIGN 1.4) over both legs: each knee's bend
+    /// series is limited in acceleration and jerk ([`limit_series`]). A stance knee
+    /// may come down as far as straight (the waist then rises, never above what every
+    /// leg reaches); a swing knee only bends more (its foot keeps its planned path, so
+    /// the waist comes down to give the swing leg its limited bend). Returns, per
+    /// sample, the waist height the limited knees ask for (infinite where none
+    /// changed): the lowest over the legs.
+    fn knee_waist_targets(
+        &mut self,
+        model: &Model,
+        inputs: &LoopInputs,
+        state: &LoopState,
+    ) -> Vec<f64> {
+        let n = state.len();
+        let bounds = SeriesBounds {
+            accel: self.options.knee_accel_limit,
+            jerk: self.options.knee_jerk_limit,
+            dt: inputs.dt,
+        };
+        let free = vec![false; n];
+        let mut target_z = vec![f64::INFINITY; n];
+        for side in Side::BOTH {
+            let s = side.index();
+            let sign = model.leg(side).axis_sign[3];
+            let original: Vec<f64> = state.q_leg.iter().map(|q| q[s][3] * sign).collect();
+            if raise_to_bounds(&original, &free, bounds, &mut self.knee).changed == 0 {
+                continue;
+            }
+            for t in 0..n {
+                let bend = self.knee[t].max(0.0);
+                if (bend - original[t]).abs() < 1e-9 {
+                    continue;
+                }
+                let w = state.waist[t].translation.vector;
+                if let Some(z) = waist_z_for_knee_bend(
+                    model,
+                    side,
+                    [w.x, w.y],
+                    &inputs.waist_rot[t],
+                    &inputs.feet[t][s],
+                    bend,
+                ) {
+                    target_z[t] = target_z[t].min(z);
+                }
+            }
+        }
+        target_z
+    }
+
+    /// Moves the waist of sample `t` to height `z` (never above what every leg
+    /// reaches, Eq. 21) and solves both legs there. Returns whether it moved.
+    fn move_waist_z(
+        &self,
+        model: &Model,
+        inputs: &LoopInputs,
+        state: &mut LoopState,
+        t: usize,
+        z: f64,
+    ) -> Result<bool, PlanError> {
+        let mut w = state.waist[t].translation.vector;
+        let z = z.min(self.reach_z(inputs, t, &w, false));
+        if (z - w.z).abs() < 1e-12 {
+            return Ok(false);
+        }
+        w.z = z;
+        let waist = Isometry3::from_parts(Translation3::from(w), inputs.waist_rot[t]);
+        for side in Side::BOTH {
+            let s = side.index();
+            let sol = solve_leg(model, side, &waist, &inputs.feet[t][s], &state.q_leg[t][s])?;
+            state.q_leg[t][s] = sol.q;
+            state.knee_straight[t][s] = sol.knee_straight;
+            state.hip_ankle[t][s] = sol.hip_ankle_distance;
+        }
+        state.waist[t] = waist;
+        Ok(true)
+    }
+}
+
+impl LoopHooks for StraightLegHooks<'_> {
+    /// The knee limits (DESIGN 1.4). Search stage: the stance knees' acceleration
+    /// limit ([`StraightLegHooks::limit_stance_acceleration`]). Knee-shaping stage:
+    /// up to `TUNING.knee_limiter_passes` passes of
+    /// [`StraightLegHooks::knee_waist_targets`]: where a limited knee (stance or
+    /// swing) asks for another waist height the waist takes it and the legs are solved
+    /// again (a moved waist bends the other knee too, hence the passes); the COG of
+    /// that posture becomes the target's height.
+    fn after_kinematics(
+        &mut self,
+        model: &Model,
+        inputs: &LoopInputs,
+        state: &mut LoopState,
+    ) -> Result<bool, PlanError> {
+        if self.stage == HookStage::Search {
+            self.limit_stance_acceleration(model, inputs, state)?;
+            return Ok(false);
+        }
+        let n = state.len();
+        let mut changed = vec![false; n];
+        for _pass in 0..TUNING.knee_limiter_passes {
+            let target_z = self.knee_waist_targets(model, inputs, state);
+            let mut pass_changed = false;
+            for t in 0..n {
+                if target_z[t].is_finite()
+                    && self.move_waist_z(model, inputs, state, t, target_z[t])?
+                {
+                    changed[t] = true;
+                    pass_changed = true;
+                }
+            }
+            if !pass_changed {
+                break;
+            }
+        }
+        self.limited_samples = changed.iter().filter(|&&c| c).count();
+        if self.limited_samples > 0 {
+            refresh_bodies(self.bodies, state);
+            for t in 0..n {
+                if changed[t] {
+                    state.cog_target[t][2] = state.cog[t][2];
+                }
+            }
+        }
         Ok(false)
     }
 
@@ -799,6 +952,11 @@ impl LoopHooks for StraightLegHooks<'_> {
         inputs: &LoopInputs,
         state: &mut LoopState,
     ) -> Result<(), PlanError> {
+        if self.stage == HookStage::KneeShaping {
+            // The heights are the search's, reshaped only by the knee limits; the
+            // first loop corrects x and y.
+            return Ok(());
+        }
         let n = state.len();
         self.field_x.clear();
         self.field_x.resize(n, 0.0);
@@ -1019,7 +1177,7 @@ pub fn plan_straight_leg_with(
                 iterations_run += 1;
                 progress(p)
             };
-            let outcome = run(
+            let mut outcome = run(
                 model,
                 &prepared.bodies,
                 &prepared.inputs,
@@ -1028,6 +1186,21 @@ pub fn plan_straight_leg_with(
                 &mut hooks,
                 &mut counting,
             )?;
+            let report = hooks.search_report();
+            if outcome.converged {
+                hooks.stage = HookStage::KneeShaping;
+                let shaped = run(
+                    model,
+                    &prepared.bodies,
+                    &prepared.inputs,
+                    &mut state,
+                    &cfg,
+                    &mut hooks,
+                    &mut counting,
+                )?;
+                outcome.append(shaped);
+                check_knee_bounds(model, &spec.options, &prepared.inputs, &state)?;
+            }
             let (mut traj, offset) =
                 finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
             check_joint_limits(model, &traj)?;
@@ -1041,7 +1214,7 @@ pub fn plan_straight_leg_with(
                 started.elapsed().as_secs_f64(),
             );
             add_dynamics(model, &mut traj, &mut metrics)?;
-            Ok((traj, metrics, outcome, hooks.search_report()))
+            Ok((traj, metrics, outcome, report))
         };
     let envelopes = TUNING.envelopes;
     let close = cfg.max_iterations.min(TUNING.close_envelope_max_iterations);
@@ -1105,6 +1278,39 @@ pub fn plan_straight_leg_with(
             iterations: baseline.outcome.history,
         }),
     })
+}
+
+/// The knee-shaping stage's promise (DESIGN 1.4): every knee's acceleration and jerk
+/// (second and third differences of the solved bends) within `options.knee_accel_limit`
+/// and `options.knee_jerk_limit`. The limiter's passes can leave a violation where the
+/// two legs keep moving each other's waist; such a plan is an error (the caller tries
+/// the next envelope), never a plan.
+fn check_knee_bounds(
+    model: &Model,
+    options: &OptionsSpec,
+    inputs: &LoopInputs,
+    state: &LoopState,
+) -> Result<(), PlanError> {
+    // (the limiter meets its bounds to within rounding of the IK's re-solve)
+    const SLACK: f64 = 1e-6;
+    for side in Side::BOTH {
+        let s = side.index();
+        let sign = model.leg(side).axis_sign[3];
+        let knee: Vec<f64> = state.q_leg.iter().map(|q| q[s][3] * sign).collect();
+        let (accel, jerk) = peak_derivatives(&knee, inputs.dt);
+        if accel > options.knee_accel_limit * (1.0 + SLACK)
+            || jerk > options.knee_jerk_limit * (1.0 + SLACK)
+        {
+            return Err(PlanError::Invalid(format!(
+                "the {} knee of {} could not be kept within its limits: {accel:.1} rad/s^2 (limit {}) and {jerk:.3e} rad/s^3 (limit {:.3e}); try a larger options.knee_jerk_limit",
+                side.name(),
+                model.name,
+                options.knee_accel_limit,
+                options.knee_jerk_limit
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Straight-leg convergence also needs max |change of waist z| below this, m
@@ -1348,7 +1554,8 @@ mod tests {
 
     /// The options of the index search apply to `index` only: given with `reach` or
     /// `constant_height` they are errors naming them, and the resolved request lists
-    /// only the options that apply.
+    /// only the options that apply. The knee limits (and `height_search`) apply to
+    /// straight-leg plans only.
     #[test]
     fn index_options_apply_to_the_index_search_only() {
         let m = crate::gait::robot::hoap1::model();
@@ -1372,6 +1579,8 @@ mod tests {
             zmp_error_threshold: Some(0.001),
             height_smoothing_k: Some(2.0),
             height_search: Some(HeightSearch::Index),
+            knee_accel_limit: Some(400.0),
+            knee_jerk_limit: Some(5e3),
             ..Default::default()
         });
         let err = r.resolve(&m).unwrap_err();
@@ -1380,6 +1589,8 @@ mod tests {
             fields,
             [
                 "options.height_search",
+                "options.knee_accel_limit",
+                "options.knee_jerk_limit",
                 "options.delta_h",
                 "options.zmp_error_threshold",
                 "options.height_smoothing_k"
