@@ -416,6 +416,7 @@ mod tests {
             height_step_max_m: None,
             height_clamp_share: None,
             height_stationary: None,
+            knee_shaped: None,
             zmp_error_rms_m: rms_m,
             zmp_error_max_m: 2.0 * rms_m,
             zmp_margin_min_m: 0.03,

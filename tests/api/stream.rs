@@ -134,6 +134,7 @@ fn metrics(tr: &Trajectory) -> Metrics {
         height_step_max_m: None,
         height_clamp_share: None,
         height_stationary: None,
+        knee_shaped: None,
         zmp_error_rms_m: 0.001,
         zmp_error_max_m: 0.002,
         zmp_margin_min_m: 0.01,

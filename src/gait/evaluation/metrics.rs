@@ -104,6 +104,7 @@ pub fn kinematic_metrics(
         height_step_max_m: None,
         height_clamp_share: None,
         height_stationary: None,
+        knee_shaped: None,
         zmp_error_rms_m: (sq / n.max(1) as f64).sqrt(),
         zmp_error_max_m: err_max,
         zmp_margin_min_m: margin,

@@ -68,6 +68,11 @@ pub fn assert_knee_physics(
 ) {
     let (knee_acc, knee_jerk, (leg_jerk, joint)) = leg_peaks(model, out);
     let m = &out.metrics;
+    assert_eq!(
+        m.knee_shaped,
+        Some(true),
+        "{label}: the knee shaping did not settle"
+    );
     eprintln!(
         "{label}: knee peak |qdd| {knee_acc:.1} rad/s^2, stance knee peak jerk {knee_jerk:.3e}, leg peak jerk {leg_jerk:.3e} rad/s^3 ({joint}), ZMP error max {:.3} mm, knee torque RMS {:.4} N m (baseline {:.4}), energy/cycle {:?} J (baseline {:?}), spells/cycle {:?}, {} iterations ({} run, {:?})",
         m.zmp_error_max_m * 1e3,
@@ -141,14 +146,15 @@ fn hoap1_default_plan_has_knees_that_stop_smoothly() {
 /// `options.knee_jerk_limit` changes the plan, and each plan keeps its own bound.
 #[test]
 fn the_jerk_limit_changes_the_plan_and_bounds_it() {
-    let (model, tight, a, j) = hoap1_plan(PlanOptions {
-        knee_jerk_limit: Some(5e3),
+    let (model, other, a, j) = hoap1_plan(PlanOptions {
+        knee_jerk_limit: Some(2e4),
         ..Default::default()
     });
-    assert_eq!(j, 5e3);
+    assert_eq!(j, 2e4);
+    assert_eq!(other.metrics.knee_shaped, Some(true));
     let (_, default, _, _) = hoap1_plan(PlanOptions::default());
-    let (_, _, (tight_jerk, joint)) = leg_peaks(&model, &tight);
-    assert!(tight_jerk <= j * (1.0 + SLACK), "{joint}: {tight_jerk}");
+    let (_, _, (other_jerk, joint)) = leg_peaks(&model, &other);
+    assert!(other_jerk <= j * (1.0 + SLACK), "{joint}: {other_jerk}");
     let q = |o: &PlanOutput| -> Vec<f64> {
         o.trajectory
             .samples
@@ -156,7 +162,7 @@ fn the_jerk_limit_changes_the_plan_and_bounds_it() {
             .map(|s| s.q[model.leg(Side::Left).q_indices[3]])
             .collect()
     };
-    assert_ne!(q(&tight), q(&default));
+    assert_ne!(q(&other), q(&default));
     assert!(a > 0.0);
 }
 

@@ -1153,31 +1153,49 @@ pub fn plan_straight_leg_with(
     let mut iterations_run = 0u32;
     // One convergent loop from the baseline's solved state: the index search
     // (`index`), or the reach cap through `envelope` (`index = false`).
-    let mut attempt =
-        |envelope: Envelope,
-         index: bool,
-         max_iterations: u32|
-         -> Result<(Trajectory, Metrics, LoopOutcome, Option<SearchReport>), PlanError> {
-            let cfg = LoopConfig {
-                max_iterations,
-                ..cfg.clone()
-            };
-            // From the baseline's solved state: its converged COG target is X_g^0, and
-            // its waists and joints warm-start the first pass.
-            let mut state = baseline.state.clone();
-            state.newton_evaluations = 0;
-            let mut hooks =
-                StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
-            hooks.envelope = envelope;
-            match hooks.search.as_mut() {
-                Some(search) if index => search.synthetic = synthetic,
-                _ => hooks.search = None,
-            }
-            let mut counting = |p: &Progress| {
-                iterations_run += 1;
-                progress(p)
-            };
-            let mut outcome = run(
+    let mut attempt = |envelope: Envelope,
+                       index: bool,
+                       max_iterations: u32|
+     -> Result<
+        (Trajectory, Metrics, LoopOutcome, Option<SearchReport>),
+        PlanError,
+    > {
+        let cfg = LoopConfig {
+            max_iterations,
+            ..cfg.clone()
+        };
+        // From the baseline's solved state: its converged COG target is X_g^0, and
+        // its waists and joints warm-start the first pass.
+        let mut state = baseline.state.clone();
+        state.newton_evaluations = 0;
+        let mut hooks =
+            StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
+        hooks.envelope = envelope;
+        match hooks.search.as_mut() {
+            Some(search) if index => search.synthetic = synthetic,
+            _ => hooks.search = None,
+        }
+        let mut counting = |p: &Progress| {
+            iterations_run += 1;
+            progress(p)
+        };
+        let mut outcome = run(
+            model,
+            &prepared.bodies,
+            &prepared.inputs,
+            &mut state,
+            &cfg,
+            &mut hooks,
+            &mut counting,
+        )?;
+        let report = hooks.search_report();
+        let mut knee_shaped = false;
+        if outcome.converged {
+            // Knee shaping from the converged search; where it leaves a knee
+            // outside its bounds (or fails), the plan is the search's.
+            let searched = state.clone();
+            hooks.stage = HookStage::KneeShaping;
+            let shaped = run(
                 model,
                 &prepared.bodies,
                 &prepared.inputs,
@@ -1185,37 +1203,35 @@ pub fn plan_straight_leg_with(
                 &cfg,
                 &mut hooks,
                 &mut counting,
-            )?;
-            let report = hooks.search_report();
-            if outcome.converged {
-                hooks.stage = HookStage::KneeShaping;
-                let shaped = run(
-                    model,
-                    &prepared.bodies,
-                    &prepared.inputs,
-                    &mut state,
-                    &cfg,
-                    &mut hooks,
-                    &mut counting,
-                )?;
-                outcome.append(shaped);
-                check_knee_bounds(model, &spec.options, &prepared.inputs, &state)?;
-            }
-            let (mut traj, offset) =
-                finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
-            check_joint_limits(model, &traj)?;
-            let mut metrics = kinematic_metrics(
-                model,
-                spec,
-                &prepared.timeline,
-                offset,
-                &traj,
-                &outcome,
-                started.elapsed().as_secs_f64(),
             );
-            add_dynamics(model, &mut traj, &mut metrics)?;
-            Ok((traj, metrics, outcome, report))
-        };
+            match shaped {
+                Ok(shaped)
+                    if shaped.converged
+                        && check_knee_bounds(model, &spec.options, &prepared.inputs, &state)
+                            .is_ok() =>
+                {
+                    outcome.append(shaped);
+                    knee_shaped = true;
+                }
+                Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
+                Ok(_) | Err(_) => state = searched,
+            }
+        }
+        let (mut traj, offset) = finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
+        check_joint_limits(model, &traj)?;
+        let mut metrics = kinematic_metrics(
+            model,
+            spec,
+            &prepared.timeline,
+            offset,
+            &traj,
+            &outcome,
+            started.elapsed().as_secs_f64(),
+        );
+        metrics.knee_shaped = Some(knee_shaped);
+        add_dynamics(model, &mut traj, &mut metrics)?;
+        Ok((traj, metrics, outcome, report))
+    };
     let envelopes = TUNING.envelopes;
     let close = cfg.max_iterations.min(TUNING.close_envelope_max_iterations);
     let mut result = None;
@@ -1283,8 +1299,8 @@ pub fn plan_straight_leg_with(
 /// The knee-shaping stage's promise (DESIGN 1.4): every knee's acceleration and jerk
 /// (second and third differences of the solved bends) within `options.knee_accel_limit`
 /// and `options.knee_jerk_limit`. The limiter's passes can leave a violation where the
-/// two legs keep moving each other's waist; such a plan is an error (the caller tries
-/// the next envelope), never a plan.
+/// two legs keep moving each other's waist; then the caller keeps the search's plan
+/// and says so (`metrics.knee_shaped: false`).
 fn check_knee_bounds(
     model: &Model,
     options: &OptionsSpec,
