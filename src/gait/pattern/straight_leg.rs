@@ -1153,49 +1153,31 @@ pub fn plan_straight_leg_with(
     let mut iterations_run = 0u32;
     // One convergent loop from the baseline's solved state: the index search
     // (`index`), or the reach cap through `envelope` (`index = false`).
-    let mut attempt = |envelope: Envelope,
-                       index: bool,
-                       max_iterations: u32|
-     -> Result<
-        (Trajectory, Metrics, LoopOutcome, Option<SearchReport>),
-        PlanError,
-    > {
-        let cfg = LoopConfig {
-            max_iterations,
-            ..cfg.clone()
-        };
-        // From the baseline's solved state: its converged COG target is X_g^0, and
-        // its waists and joints warm-start the first pass.
-        let mut state = baseline.state.clone();
-        state.newton_evaluations = 0;
-        let mut hooks =
-            StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
-        hooks.envelope = envelope;
-        match hooks.search.as_mut() {
-            Some(search) if index => search.synthetic = synthetic,
-            _ => hooks.search = None,
-        }
-        let mut counting = |p: &Progress| {
-            iterations_run += 1;
-            progress(p)
-        };
-        let mut outcome = run(
-            model,
-            &prepared.bodies,
-            &prepared.inputs,
-            &mut state,
-            &cfg,
-            &mut hooks,
-            &mut counting,
-        )?;
-        let report = hooks.search_report();
-        let mut knee_shaped = false;
-        if outcome.converged {
-            // Knee shaping from the converged search; where it leaves a knee
-            // outside its bounds (or fails), the plan is the search's.
-            let searched = state.clone();
-            hooks.stage = HookStage::KneeShaping;
-            let shaped = run(
+    let mut attempt =
+        |envelope: Envelope,
+         index: bool,
+         max_iterations: u32|
+         -> Result<(Trajectory, Metrics, LoopOutcome, Option<SearchReport>), PlanError> {
+            let cfg = LoopConfig {
+                max_iterations,
+                ..cfg.clone()
+            };
+            // From the baseline's solved state: its converged COG target is X_g^0, and
+            // its waists and joints warm-start the first pass.
+            let mut state = baseline.state.clone();
+            state.newton_evaluations = 0;
+            let mut hooks =
+                StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
+            hooks.envelope = envelope;
+            match hooks.search.as_mut() {
+                Some(search) if index => search.synthetic = synthetic,
+                _ => hooks.search = None,
+            }
+            let mut counting = |p: &Progress| {
+                iterations_run += 1;
+                progress(p)
+            };
+            let mut outcome = run(
                 model,
                 &prepared.bodies,
                 &prepared.inputs,
@@ -1203,35 +1185,57 @@ pub fn plan_straight_leg_with(
                 &cfg,
                 &mut hooks,
                 &mut counting,
-            );
-            match shaped {
-                Ok(shaped)
-                    if shaped.converged
-                        && check_knee_bounds(model, &spec.options, &prepared.inputs, &state)
+            )?;
+            let report = hooks.search_report();
+            let mut knee_shaped = false;
+            if outcome.converged {
+                // Knee shaping from the converged search; where it leaves a knee
+                // outside its bounds (or fails), the plan is the search's.
+                let searched = state.clone();
+                hooks.stage = HookStage::KneeShaping;
+                let shaped = run(
+                    model,
+                    &prepared.bodies,
+                    &prepared.inputs,
+                    &mut state,
+                    &cfg,
+                    &mut hooks,
+                    &mut counting,
+                );
+                match shaped {
+                    Ok(shaped)
+                        if shaped.converged
+                            && check_knee_bounds(
+                                model,
+                                &spec.options,
+                                prepared.inputs.dt,
+                                &state.q_leg,
+                            )
                             .is_ok() =>
-                {
-                    outcome.append(shaped);
-                    knee_shaped = true;
+                    {
+                        outcome.append(shaped);
+                        knee_shaped = true;
+                    }
+                    Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
+                    Ok(_) | Err(_) => state = searched,
                 }
-                Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
-                Ok(_) | Err(_) => state = searched,
             }
-        }
-        let (mut traj, offset) = finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
-        check_joint_limits(model, &traj)?;
-        let mut metrics = kinematic_metrics(
-            model,
-            spec,
-            &prepared.timeline,
-            offset,
-            &traj,
-            &outcome,
-            started.elapsed().as_secs_f64(),
-        );
-        metrics.knee_shaped = Some(knee_shaped);
-        add_dynamics(model, &mut traj, &mut metrics)?;
-        Ok((traj, metrics, outcome, report))
-    };
+            let (mut traj, offset) =
+                finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
+            check_joint_limits(model, &traj)?;
+            let mut metrics = kinematic_metrics(
+                model,
+                spec,
+                &prepared.timeline,
+                offset,
+                &traj,
+                &outcome,
+                started.elapsed().as_secs_f64(),
+            );
+            metrics.knee_shaped = Some(knee_shaped);
+            add_dynamics(model, &mut traj, &mut metrics)?;
+            Ok((traj, metrics, outcome, report))
+        };
     let envelopes = TUNING.envelopes;
     let close = cfg.max_iterations.min(TUNING.close_envelope_max_iterations);
     let mut result = None;
@@ -1304,16 +1308,16 @@ pub fn plan_straight_leg_with(
 fn check_knee_bounds(
     model: &Model,
     options: &OptionsSpec,
-    inputs: &LoopInputs,
-    state: &LoopState,
+    dt: f64,
+    q_leg: &[[[f64; 6]; 2]],
 ) -> Result<(), PlanError> {
     // (the limiter meets its bounds to within rounding of the IK's re-solve)
     const SLACK: f64 = 1e-6;
     for side in Side::BOTH {
         let s = side.index();
         let sign = model.leg(side).axis_sign[3];
-        let knee: Vec<f64> = state.q_leg.iter().map(|q| q[s][3] * sign).collect();
-        let (accel, jerk) = peak_derivatives(&knee, inputs.dt);
+        let knee: Vec<f64> = q_leg.iter().map(|q| q[s][3] * sign).collect();
+        let (accel, jerk) = peak_derivatives(&knee, dt);
         if accel > options.knee_accel_limit * (1.0 + SLACK)
             || jerk > options.knee_jerk_limit * (1.0 + SLACK)
         {
@@ -1566,6 +1570,42 @@ mod tests {
 
     fn plan_of(m: &Model, spec: &PlanSpec) -> PlanOutput {
         plan_straight_leg(m, spec, &mut |_| true).unwrap()
+    }
+
+    /// The knee-shaping check: a knee series within both bounds passes; one that
+    /// stops from 3 rad/s within a sample (the snap of a knee reaching straight)
+    /// breaks the jerk bound and is named; a gentler jerk bound is what it is checked
+    /// against.
+    #[test]
+    fn the_knee_check_passes_smooth_knees_and_names_a_snapping_one() {
+        let m = crate::gait::robot::hoap1::model();
+        let (_, spec) = hoap1_spec(|_| {});
+        let o = &spec.options;
+        let dt = 0.005;
+        let sign = m.leg(Side::Left).axis_sign[3];
+        let series = |bend: &dyn Fn(f64) -> f64| -> Vec<[[f64; 6]; 2]> {
+            (0..400)
+                .map(|i| {
+                    let mut q = [[0.0; 6]; 2];
+                    q[0][3] = sign * bend(i as f64 * dt);
+                    q[1][3] = m.leg(Side::Right).axis_sign[3] * 0.3;
+                    q
+                })
+                .collect()
+        };
+        // 0.1 rad amplitude at 1 Hz: qdd 3.9 rad/s^2, jerk 25 rad/s^3
+        let smooth = series(&|t| 0.3 + 0.1 * (std::f64::consts::TAU * t).sin());
+        assert!(check_knee_bounds(&m, o, dt, &smooth).is_ok());
+        // straightening at 3 rad/s, then straight: the last step stops it
+        let snap = series(&|t| (3.0 * (0.2 - t)).max(0.0));
+        let err = check_knee_bounds(&m, o, dt, &snap).unwrap_err().to_string();
+        assert!(
+            err.contains("left knee") && err.contains("rad/s^3"),
+            "{err}"
+        );
+        let mut gentle = o.clone();
+        gentle.knee_jerk_limit = 10.0;
+        assert!(check_knee_bounds(&m, &gentle, dt, &smooth).is_err());
     }
 
     /// The options of the index search apply to `index` only: given with `reach` or
