@@ -52,7 +52,9 @@
 // Index loops over per-sample arrays read like the equations.
 #![allow(clippy::needless_range_loop)]
 
-use super::constant_height::{constant_height_config, finish_trajectory, plan_constant_height};
+use super::constant_height::{
+    Prepared, constant_height_config, finish_trajectory, plan_constant_height,
+};
 use super::convergence::{
     LoopConfig, LoopHooks, LoopInputs, LoopOutcome, LoopState, refresh_bodies, run,
 };
@@ -1187,38 +1189,21 @@ pub fn plan_straight_leg_with(
                 &mut counting,
             )?;
             let report = hooks.search_report();
+            // Knee shaping from the converged search.
             let mut knee_shaped = false;
-            if outcome.converged {
-                // Knee shaping from the converged search; where it leaves a knee
-                // outside its bounds (or fails), the plan is the search's.
-                let searched = state.clone();
-                hooks.stage = HookStage::KneeShaping;
-                let shaped = run(
+            if outcome.converged
+                && let Some(shaped) = shape_knees(
                     model,
-                    &prepared.bodies,
-                    &prepared.inputs,
-                    &mut state,
+                    &prepared,
+                    &spec.options,
                     &cfg,
                     &mut hooks,
+                    &mut state,
                     &mut counting,
-                );
-                match shaped {
-                    Ok(shaped)
-                        if shaped.converged
-                            && check_knee_bounds(
-                                model,
-                                &spec.options,
-                                prepared.inputs.dt,
-                                &state.q_leg,
-                            )
-                            .is_ok() =>
-                    {
-                        outcome.append(shaped);
-                        knee_shaped = true;
-                    }
-                    Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
-                    Ok(_) | Err(_) => state = searched,
-                }
+                )?
+            {
+                outcome.append(shaped);
+                knee_shaped = true;
             }
             let (mut traj, offset) =
                 finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
@@ -1298,6 +1283,49 @@ pub fn plan_straight_leg_with(
             iterations: baseline.outcome.history,
         }),
     })
+}
+
+/// The knee-shaping stage (DESIGN 1.4, [`HookStage::KneeShaping`]) from a converged
+/// height search in `state`: the loop runs again with `hooks` in that stage. Returns
+/// its outcome where it converged with every knee within its bounds
+/// ([`check_knee_bounds`]) and every joint within its limits; otherwise `state` is
+/// the search's again and the result `None` (the plan is the search's,
+/// `metrics.knee_shaped: false`). Only cancellation is an error.
+fn shape_knees(
+    model: &Model,
+    prepared: &Prepared,
+    options: &OptionsSpec,
+    cfg: &LoopConfig,
+    hooks: &mut StraightLegHooks,
+    state: &mut LoopState,
+    progress: &mut ProgressFn,
+) -> Result<Option<LoopOutcome>, PlanError> {
+    let searched = state.clone();
+    hooks.stage = HookStage::KneeShaping;
+    let shaped = run(
+        model,
+        &prepared.bodies,
+        &prepared.inputs,
+        state,
+        cfg,
+        hooks,
+        progress,
+    );
+    let accepted = match shaped {
+        Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
+        Ok(outcome) if outcome.converged => {
+            let within = check_knee_bounds(model, options, prepared.inputs.dt, &state.q_leg)
+                .is_ok()
+                && finish_trajectory(model, prepared, state, options.ramp_s)
+                    .is_ok_and(|(traj, _)| check_joint_limits(model, &traj).is_ok());
+            within.then_some(outcome)
+        }
+        Ok(_) | Err(_) => None,
+    };
+    if accepted.is_none() {
+        *state = searched;
+    }
+    Ok(accepted)
 }
 
 /// The knee-shaping stage's promise (DESIGN 1.4): every knee's acceleration and jerk
