@@ -820,6 +820,97 @@ impl StraightLegHooks<'_> {
         Ok(())
     }
 
+    /// The COG rise per waist rise (`cog_per_waist`): the least-squares slope of the
+    /// COG heights against the waist heights between the last iteration and this one,
+    /// within `TUNING.cog_per_waist_range`; keeps this iteration's heights for the
+    /// next.
+    fn measure_cog_per_waist(&mut self, state: &LoopState) {
+        let n = state.len();
+        if self.last_heights.len() == n {
+            let (mut num, mut den) = (0.0, 0.0);
+            for t in 0..n {
+                let (w0, c0) = self.last_heights[t];
+                let dw = state.waist[t].translation.vector.z - w0;
+                num += (state.cog[t][2] - c0) * dw;
+                den += dw * dw;
+            }
+            if den > n as f64 * 1e-12 {
+                let (lo, hi) = TUNING.cog_per_waist_range;
+                self.cog_per_waist = (num / den).clamp(lo, hi);
+            }
+        }
+        self.last_heights.clear();
+        self.last_heights
+            .extend((0..n).map(|t| (state.waist[t].translation.vector.z, state.cog[t][2])));
+    }
+
+    /// `self.smoothed` = `self.envelope` of the target heights in `self.field_x`
+    /// (below the bound, see [`Envelope`]); `dt` is the sample period, s.
+    fn apply_envelope(&mut self, dt: f64) {
+        match self.envelope {
+            Envelope::Opening => {
+                let accel = opening_accel_limit(self.model, self.options.knee_accel_limit);
+                // per sample^2: the parabola -a s^2 has acceleration -2 a / dt^2
+                let a = accel * dt * dt / 2.0;
+                opening(&mut self.field_x, a, &mut self.opening_scratch);
+                let close = TUNING.closing_share;
+                if self.search.is_some() && close > 0.0 {
+                    // The field's dips below the bound get the same curvature bound
+                    // upwards (a closing, never above the bound's own envelope), then
+                    // the opening again: where the field, not the cap, sets the
+                    // height, z'' is bounded both ways.
+                    self.bound_envelope.clear();
+                    self.bound_envelope.extend_from_slice(&self.bound);
+                    opening(&mut self.bound_envelope, a, &mut self.opening_scratch);
+                    closing(&mut self.field_x, a * close, &mut self.opening_scratch);
+                    for (v, b) in self.field_x.iter_mut().zip(&self.bound_envelope) {
+                        *v = v.min(*b);
+                    }
+                    opening(&mut self.field_x, a, &mut self.opening_scratch);
+                }
+                self.smoothed.clear();
+                self.smoothed.extend_from_slice(&self.field_x);
+            }
+            Envelope::RunningMin(half_width) => smooth_lower_envelope(
+                &self.field_x,
+                half_width,
+                &mut self.smoothed,
+                &mut self.scratch,
+            ),
+        }
+    }
+
+    /// The index search's report of this iteration (`SearchReport`), and which
+    /// samples the cap or its envelope held.
+    fn report_search(&mut self) {
+        let n = self.smoothed.len();
+        if let Some(search) = self.search.as_mut() {
+            // The cap (or its envelope), not the field, set the height where it is
+            // below what the field asked for. Stationary (DESIGN 1.4): the current
+            // point is the best on the circle of the sample's step, or the cap holds
+            // a sample the field would raise; -Delta H acts nowhere (where it acted
+            // the ZMP error was above e_th).
+            let (mut step_max, mut capped, mut stationary) = (0.0f64, 0usize, true);
+            for t in 0..n {
+                search.capped[t] = self.smoothed[t] < self.desired[t] - 1e-9
+                    || self.smoothed[t] > self.desired[t] + 1e-9;
+                capped += usize::from(search.capped[t]);
+                let at_rest = (search.raw[t] == 0 || (search.raw[t] > 0 && search.capped[t]))
+                    && !search.wants_lower[t];
+                if !at_rest {
+                    stationary = false;
+                    step_max = step_max.max(search.step[t]);
+                }
+            }
+            // (every sample has a stance leg)
+            search.report = SearchReport {
+                step_max_m: step_max,
+                clamp_share: capped as f64 / n.max(1) as f64,
+                stationary,
+            };
+        }
+    }
+
     /// One pass of the knee limits (DESIGN 1.4) over both legs: each knee's bend
     /// series is limited in acceleration and jerk ([`limit_series`]). A stance knee
     /// may come down as far as straight (the waist then rises, never above what every
@@ -1001,22 +1092,7 @@ impl LoopHooks for StraightLegHooks<'_> {
         // The COG rises less than the waist (the legs' links rise less): measure by
         // how much from the last two iterations, so that the headroom in COG terms
         // does not overshoot the reach.
-        if self.last_heights.len() == n {
-            let (mut num, mut den) = (0.0, 0.0);
-            for t in 0..n {
-                let (w0, c0) = self.last_heights[t];
-                let dw = state.waist[t].translation.vector.z - w0;
-                num += (state.cog[t][2] - c0) * dw;
-                den += dw * dw;
-            }
-            if den > n as f64 * 1e-12 {
-                let (lo, hi) = TUNING.cog_per_waist_range;
-                self.cog_per_waist = (num / den).clamp(lo, hi);
-            }
-        }
-        self.last_heights.clear();
-        self.last_heights
-            .extend((0..n).map(|t| (state.waist[t].translation.vector.z, state.cog[t][2])));
+        self.measure_cog_per_waist(state);
         self.field_x.clear();
         let mut desired_all = std::mem::take(&mut self.desired);
         desired_all.clear();
@@ -1043,63 +1119,9 @@ impl LoopHooks for StraightLegHooks<'_> {
             self.bound.push(cap);
         }
         self.desired = desired_all;
-        match self.envelope {
-            Envelope::Opening => {
-                let accel = opening_accel_limit(self.model, self.options.knee_accel_limit);
-                // per sample^2: the parabola -a s^2 has acceleration -2 a / dt^2
-                let a = accel * inputs.dt * inputs.dt / 2.0;
-                opening(&mut self.field_x, a, &mut self.opening_scratch);
-                let close = TUNING.closing_share;
-                if self.search.is_some() && close > 0.0 {
-                    // The field's dips below the bound get the same curvature bound
-                    // upwards (a closing, never above the bound's own envelope), then
-                    // the opening again: where the field, not the cap, sets the
-                    // height, z'' is bounded both ways.
-                    self.bound_envelope.clear();
-                    self.bound_envelope.extend_from_slice(&self.bound);
-                    opening(&mut self.bound_envelope, a, &mut self.opening_scratch);
-                    closing(&mut self.field_x, a * close, &mut self.opening_scratch);
-                    for (v, b) in self.field_x.iter_mut().zip(&self.bound_envelope) {
-                        *v = v.min(*b);
-                    }
-                    opening(&mut self.field_x, a, &mut self.opening_scratch);
-                }
-                self.smoothed.clear();
-                self.smoothed.extend_from_slice(&self.field_x);
-            }
-            Envelope::RunningMin(half_width) => smooth_lower_envelope(
-                &self.field_x,
-                half_width,
-                &mut self.smoothed,
-                &mut self.scratch,
-            ),
-        }
+        self.apply_envelope(inputs.dt);
         let max_step = TUNING.max_height_step * leg_scale(self.model);
-        if let Some(search) = self.search.as_mut() {
-            // The cap (or its envelope), not the field, set the height where it is
-            // below what the field asked for. Stationary (DESIGN 1.4): the current
-            // point is the best on the circle of the sample's step, or the cap holds
-            // a sample the field would raise; -Delta H acts nowhere (where it acted
-            // the ZMP error was above e_th).
-            let (mut step_max, mut capped, mut stationary) = (0.0f64, 0usize, true);
-            for t in 0..n {
-                search.capped[t] = self.smoothed[t] < self.desired[t] - 1e-9
-                    || self.smoothed[t] > self.desired[t] + 1e-9;
-                capped += usize::from(search.capped[t]);
-                let at_rest = (search.raw[t] == 0 || (search.raw[t] > 0 && search.capped[t]))
-                    && !search.wants_lower[t];
-                if !at_rest {
-                    stationary = false;
-                    step_max = step_max.max(search.step[t]);
-                }
-            }
-            // (every sample has a stance leg)
-            search.report = SearchReport {
-                step_max_m: step_max,
-                clamp_share: capped as f64 / n.max(1) as f64,
-                stationary,
-            };
-        }
+        self.report_search();
         for t in 0..n {
             let step = (self.smoothed[t] - state.cog_target[t][2]).clamp(-max_step, max_step);
             state.correction[t][2] = step;
