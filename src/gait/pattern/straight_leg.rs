@@ -720,106 +720,6 @@ impl<'a> StraightLegHooks<'a> {
 }
 
 impl StraightLegHooks<'_> {
-    /// The search stage's knee angular acceleration limit (DESIGN 1.4): each leg's
-    /// knee bend series is limited (forward, then backward), and where a stance knee
-    /// changed the waist takes the height at which that knee has its limited bend (the
-    /// lowest such height over the changed stance legs, never above what every stance
-    /// leg reaches); the legs are solved again there and the COG of that posture
-    /// becomes the target's height.
-    fn limit_stance_acceleration(
-        &mut self,
-        model: &Model,
-        inputs: &LoopInputs,
-        state: &mut LoopState,
-    ) -> Result<(), PlanError> {
-        let n = state.len();
-        let limit = self.options.knee_accel_limit;
-        let mut changed = vec![false; n];
-        let mut any = false;
-        for _pass in 0..3 {
-            let mut target_z = vec![f64::INFINITY; n];
-            let mut pass_changed = false;
-            for side in Side::BOTH {
-                let s = side.index();
-                let sign = model.leg(side).axis_sign[3];
-                self.knee.clear();
-                self.knee.extend(state.q_leg.iter().map(|q| q[s][3] * sign));
-                let original = self.knee.clone();
-                if limit_acceleration(&mut self.knee, limit, inputs.dt) == 0 {
-                    continue;
-                }
-                for t in 0..n {
-                    let bend = self.knee[t].max(0.0);
-                    if !inputs.support[t].is_stance(side) || (bend - original[t]).abs() < 1e-9 {
-                        continue;
-                    }
-                    let w = state.waist[t].translation.vector;
-                    if let Some(z) = waist_z_for_knee_bend(
-                        model,
-                        side,
-                        [w.x, w.y],
-                        &inputs.waist_rot[t],
-                        &inputs.feet[t][s],
-                        bend,
-                    ) {
-                        target_z[t] = target_z[t].min(z);
-                    }
-                }
-            }
-            for t in 0..n {
-                if !target_z[t].is_finite() {
-                    continue;
-                }
-                let mut w = state.waist[t].translation.vector;
-                let mut z = target_z[t];
-                for side in Side::BOTH {
-                    if inputs.support[t].is_stance(side)
-                        && let Some(zmax) = waist_z_for_knee_bend(
-                            model,
-                            side,
-                            [w.x, w.y],
-                            &inputs.waist_rot[t],
-                            &inputs.feet[t][side.index()],
-                            0.0,
-                        )
-                    {
-                        z = z.min(zmax);
-                    }
-                }
-                if (z - w.z).abs() < 1e-12 {
-                    continue;
-                }
-                w.z = z;
-                let waist = Isometry3::from_parts(Translation3::from(w), inputs.waist_rot[t]);
-                for side in Side::BOTH {
-                    let s = side.index();
-                    let sol =
-                        solve_leg(model, side, &waist, &inputs.feet[t][s], &state.q_leg[t][s])?;
-                    state.q_leg[t][s] = sol.q;
-                    state.knee_straight[t][s] = sol.knee_straight;
-                    state.hip_ankle[t][s] = sol.hip_ankle_distance;
-                }
-                state.waist[t] = waist;
-                changed[t] = true;
-                pass_changed = true;
-            }
-            any |= pass_changed;
-            if !pass_changed {
-                break;
-            }
-        }
-        self.limited_samples = changed.iter().filter(|&&c| c).count();
-        if any {
-            refresh_bodies(self.bodies, state);
-            for t in 0..n {
-                if changed[t] {
-                    state.cog_target[t][2] = state.cog[t][2];
-                }
-            }
-        }
-        Ok(())
-    }
-
     /// The COG rise per waist rise (`cog_per_waist`): the least-squares slope of the
     /// COG heights against the waist heights between the last iteration and this one,
     /// within `TUNING.cog_per_waist_range`; keeps this iteration's heights for the
@@ -911,13 +811,16 @@ impl StraightLegHooks<'_> {
         }
     }
 
-    /// One pass of the knee limits (DESIGN 1.4) over both legs: each knee's bend
-    /// series is limited in acceleration and jerk ([`limit_series`]). A stance knee
-    /// may come down as far as straight (the waist then rises, never above what every
-    /// leg reaches); a swing knee only bends more (its foot keeps its planned path, so
-    /// the waist comes down to give the swing leg its limited bend). Returns, per
-    /// sample, the waist height the limited knees ask for (infinite where none
-    /// changed): the lowest over the legs.
+    /// One pass of the knee limits (DESIGN 1.4) over both legs. Returns, per sample,
+    /// the waist height the limited knees ask for (infinite where none changed): the
+    /// lowest over the legs.
+    /// - Search stage: each knee's bend series is limited in acceleration
+    ///   ([`limit_acceleration`], forward then backward); where a stance knee changed
+    ///   the waist takes the height of its limited bend.
+    /// - Knee shaping: each knee's series, stance and swing, is raised (more bent,
+    ///   never less) to a series within the acceleration and jerk bounds
+    ///   ([`raise_to_bounds`]); the swing foot keeps its planned path, so the waist
+    ///   comes down to give the swing leg its limited bend too.
     fn knee_waist_targets(
         &mut self,
         model: &Model,
@@ -936,12 +839,25 @@ impl StraightLegHooks<'_> {
             let s = side.index();
             let sign = model.leg(side).axis_sign[3];
             let original: Vec<f64> = state.q_leg.iter().map(|q| q[s][3] * sign).collect();
-            if raise_to_bounds(&original, &free, bounds, &mut self.knee).changed == 0 {
+            let limited = match self.stage {
+                HookStage::Search => {
+                    self.knee.clear();
+                    self.knee.extend_from_slice(&original);
+                    limit_acceleration(&mut self.knee, bounds.accel, inputs.dt)
+                }
+                HookStage::KneeShaping => {
+                    raise_to_bounds(&original, &free, bounds, &mut self.knee).changed
+                }
+            };
+            if limited == 0 {
                 continue;
             }
+            let stance_only = self.stage == HookStage::Search;
             for t in 0..n {
                 let bend = self.knee[t].max(0.0);
-                if (bend - original[t]).abs() < 1e-9 {
+                if (stance_only && !inputs.support[t].is_stance(side))
+                    || (bend - original[t]).abs() < 1e-9
+                {
                     continue;
                 }
                 let w = state.waist[t].translation.vector;
@@ -961,7 +877,8 @@ impl StraightLegHooks<'_> {
     }
 
     /// Moves the waist of sample `t` to height `z` (never above what every leg
-    /// reaches, Eq. 21) and solves both legs there. Returns whether it moved.
+    /// reaches, Eq. 21; in the search stage, what every stance leg reaches) and solves
+    /// both legs there. Returns whether it moved.
     fn move_waist_z(
         &self,
         model: &Model,
@@ -971,7 +888,8 @@ impl StraightLegHooks<'_> {
         z: f64,
     ) -> Result<bool, PlanError> {
         let mut w = state.waist[t].translation.vector;
-        let z = z.min(self.reach_z(inputs, t, &w, false));
+        let stance_only = self.stage == HookStage::Search;
+        let z = z.min(self.reach_z(inputs, t, &w, stance_only));
         if (z - w.z).abs() < 1e-12 {
             return Ok(false);
         }
@@ -990,26 +908,25 @@ impl StraightLegHooks<'_> {
 }
 
 impl LoopHooks for StraightLegHooks<'_> {
-    /// The knee limits (DESIGN 1.4). Search stage: the stance knees' acceleration
-    /// limit ([`StraightLegHooks::limit_stance_acceleration`]). Knee-shaping stage:
-    /// up to `TUNING.knee_limiter_passes` passes of
-    /// [`StraightLegHooks::knee_waist_targets`]: where a limited knee (stance or
-    /// swing) asks for another waist height the waist takes it and the legs are solved
-    /// again (a moved waist bends the other knee too, hence the passes); the COG of
-    /// that posture becomes the target's height.
+    /// The knee limits (DESIGN 1.4): passes of
+    /// [`StraightLegHooks::knee_waist_targets`] (3 in the search stage,
+    /// `TUNING.knee_limiter_passes` in knee shaping): where a limited knee asks for
+    /// another waist height the waist takes it and the legs are solved again (a moved
+    /// waist bends the other knee too, hence the passes); the COG of that posture
+    /// becomes the target's height.
     fn after_kinematics(
         &mut self,
         model: &Model,
         inputs: &LoopInputs,
         state: &mut LoopState,
     ) -> Result<bool, PlanError> {
-        if self.stage == HookStage::Search {
-            self.limit_stance_acceleration(model, inputs, state)?;
-            return Ok(false);
-        }
         let n = state.len();
+        let passes = match self.stage {
+            HookStage::Search => 3,
+            HookStage::KneeShaping => TUNING.knee_limiter_passes,
+        };
         let mut changed = vec![false; n];
-        for _pass in 0..TUNING.knee_limiter_passes {
+        for _pass in 0..passes {
             let target_z = self.knee_waist_targets(model, inputs, state);
             let mut pass_changed = false;
             for t in 0..n {
