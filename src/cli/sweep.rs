@@ -57,29 +57,39 @@ pub struct Bends(pub Vec<f64>);
 /// Parses `--bends`: comma-separated finite positive numbers of degrees, distinct; the
 /// result is sorted ascending. The request validation checks the range per bend.
 pub fn parse_bends(text: &str) -> Result<Bends, String> {
-    let mut bends = Vec::new();
-    for part in text.split(',') {
-        let part = part.trim();
+    parse_degree_list(text, |part, b| {
+        (b.is_finite() && b > 0.0).then_some(()).ok_or_else(|| {
+            format!("{part} deg: a knee bend must be a finite number of degrees above 0")
+        })
+    })
+    .map(Bends)
+}
+
+/// A comma-separated list of degrees (`--bends`, `--roll-limits`): each entry a
+/// number that `valid` accepts (it gets the entry's text and value and says why not),
+/// none empty, none twice; sorted ascending.
+pub fn parse_degree_list(
+    text: &str,
+    valid: impl Fn(&str, f64) -> Result<(), String>,
+) -> Result<Vec<f64>, String> {
+    let mut out: Vec<f64> = Vec::new();
+    for part in text.split(',').map(str::trim) {
         if part.is_empty() {
             return Err(format!(
                 "empty entry in '{text}': give degrees separated by commas, e.g. 20,40,60"
             ));
         }
-        let b: f64 = part
+        let v: f64 = part
             .parse()
             .map_err(|_| format!("'{part}' is not a number of degrees"))?;
-        if !b.is_finite() || b <= 0.0 {
-            return Err(format!(
-                "{part} deg: a knee bend must be a finite number of degrees above 0"
-            ));
-        }
-        if bends.contains(&b) {
+        valid(part, v)?;
+        if out.contains(&v) {
             return Err(format!("{part} deg is given twice"));
         }
-        bends.push(b);
+        out.push(v);
     }
-    bends.sort_by(f64::total_cmp);
-    Ok(Bends(bends))
+    out.sort_by(f64::total_cmp);
+    Ok(out)
 }
 
 /// Bisection for the boundary of a predicate that is false at `lo` and true at `hi`

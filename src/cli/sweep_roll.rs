@@ -5,7 +5,7 @@
 //! attitude, whose baseline is the reference of `total_vs_fixed_baseline_pct` and
 //! `hip_roll_energy_vs_fixed_baseline_pct` (`1 - x / fixed baseline`).
 
-use super::sweep::{Figures, plan_metrics, saving_percent};
+use super::sweep::{Figures, parse_degree_list, plan_metrics, saving_percent};
 use super::table::render;
 use crate::gait::output::Metrics;
 use crate::gait::robot::model::{Model, Side};
@@ -20,23 +20,14 @@ pub struct RollLimits(pub Vec<f64>);
 /// Parses `--roll-limits`: comma-separated finite numbers of degrees, at least 0,
 /// distinct, sorted ascending (the request validation checks the upper end).
 pub fn parse_roll_limits(text: &str) -> Result<RollLimits, String> {
-    let mut out: Vec<f64> = Vec::new();
-    for part in text.split(',').map(str::trim) {
-        let v: f64 = part
-            .parse()
-            .map_err(|_| format!("'{part}' is not a number of degrees"))?;
-        if !v.is_finite() || v < 0.0 {
-            return Err(format!(
+    parse_degree_list(text, |part, v| {
+        (v.is_finite() && v >= 0.0).then_some(()).ok_or_else(|| {
+            format!(
                 "{part} deg: a roll limit must be a finite number of degrees, at least 0 (0 = fixed attitude)"
-            ));
-        }
-        if out.contains(&v) {
-            return Err(format!("{part} deg is given twice"));
-        }
-        out.push(v);
-    }
-    out.sort_by(f64::total_cmp);
-    Ok(RollLimits(out))
+            )
+        })
+    })
+    .map(RollLimits)
 }
 
 /// One roll limit of the sweep.
@@ -212,6 +203,11 @@ mod tests {
         assert!(parse_roll_limits("4,x").unwrap_err().contains("'x'"));
         assert!(parse_roll_limits("-1").unwrap_err().contains("at least 0"));
         assert!(parse_roll_limits("4,4").unwrap_err().contains("twice"));
+        assert!(
+            parse_roll_limits("4,,8")
+                .unwrap_err()
+                .contains("empty entry")
+        );
     }
 
     /// The roll limit reaches the plan: 0 is the fixed attitude, a positive limit
