@@ -143,27 +143,39 @@ fn hoap1_default_plan_has_knees_that_stop_smoothly() {
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
 }
 
-/// `options.knee_jerk_limit` changes the plan, and each plan keeps its own bound.
+/// `options.knee_jerk_limit` and `options.knee_accel_limit` each change the plan, and
+/// each plan keeps its own bounds (all the knee physics, every leg joint's jerk too).
 #[test]
-fn the_jerk_limit_changes_the_plan_and_bounds_it() {
-    let (model, other, a, j) = hoap1_plan(PlanOptions {
-        knee_jerk_limit: Some(2e4),
-        ..Default::default()
-    });
-    assert_eq!(j, 2e4);
-    assert_eq!(other.metrics.knee_shaped, Some(true));
-    let (_, default, _, _) = hoap1_plan(PlanOptions::default());
-    let (_, _, (other_jerk, joint)) = leg_peaks(&model, &other);
-    assert!(other_jerk <= j * (1.0 + SLACK), "{joint}: {other_jerk}");
-    let q = |o: &PlanOutput| -> Vec<f64> {
+fn the_knee_limits_change_the_plan_and_bound_it() {
+    let (model, default, _, _) = hoap1_plan(PlanOptions::default());
+    let left_knee = |o: &PlanOutput| -> Vec<f64> {
         o.trajectory
             .samples
             .iter()
             .map(|s| s.q[model.leg(Side::Left).q_indices[3]])
             .collect()
     };
-    assert_ne!(q(&other), q(&default));
-    assert!(a > 0.0);
+    for (label, options) in [
+        (
+            "knee_jerk_limit 2e4",
+            PlanOptions {
+                knee_jerk_limit: Some(2e4),
+                ..Default::default()
+            },
+        ),
+        (
+            "knee_accel_limit 250",
+            PlanOptions {
+                knee_accel_limit: Some(250.0),
+                ..Default::default()
+            },
+        ),
+    ] {
+        let (_, other, a, j) = hoap1_plan(options);
+        assert!(a == 250.0 || j == 2e4, "{label}: {a} {j}");
+        assert_knee_physics(label, &model, a, j, &other);
+        assert_ne!(left_knee(&other), left_knee(&default), "{label}");
+    }
 }
 
 /// Bad jerk limits are refused naming the field.
