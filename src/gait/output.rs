@@ -156,7 +156,8 @@ pub struct Metrics {
     pub height_stationary: Option<bool>,
     /// Straight-leg plans: whether the knee-shaping stage (DESIGN 1.4) kept every
     /// knee within `options.knee_accel_limit` and `options.knee_jerk_limit`. `false`:
-    /// its limiter's passes did not settle, and the plan is the height search's, whose
+    /// neither its limiter's passes nor the smooth waist settled, and the plan is the
+    /// height search's, whose
     /// knees meet the acceleration limit only where they stand (a knee reaching
     /// straight can stop within a few samples). `null` for constant height.
     pub knee_shaped: Option<bool>,

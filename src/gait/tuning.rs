@@ -123,8 +123,20 @@ pub struct Tuning {
     /// the waist faster, and the swing leg's reach holds the plateau lower).
     pub roll_ramp_share: f64,
     /// Passes of the knee limiter per iteration (limit every knee, move the waist; a
-    /// moved waist bends the other knee too). Default 4.
+    /// moved waist bends the other knee too). Default 8.
     pub knee_limiter_passes: usize,
+    /// Knee shaping's second way, the smooth waist: the softness delta of the smooth
+    /// minimum of the two legs' reaches, share of L. Default 0.006 (1.4 mm on hoap1).
+    /// Fitted on hoap1's default request forced onto this way: at 0.003 the knee torque
+    /// RMS is 1.4 points better but the peak jerk 20 % higher and the footstep plan's
+    /// 6.4e3 rad/s^3; at 0.0015 a short gait's knees leave the 1e4 rad/s^3 bound.
+    pub smooth_waist_softness: f64,
+    /// The smooth waist's bounds on the square root of the search's depth below the
+    /// reach, share of the knee bounds (times sqrt(c), see
+    /// `straight_leg::StraightLegHooks::shape_waist`): the rest is left to the
+    /// smooth minimum. Default 0.5 (at 0.8 or 0.9 hoap1's knees reach 1.1e4 to 1.8e4
+    /// rad/s^3).
+    pub smooth_waist_bound_share: f64,
 }
 
 /// The defaults, fitted on hoap1 (see each field of [`Tuning`]).
@@ -156,6 +168,8 @@ pub const TUNING: Tuning = Tuning {
     roll_reach_slack: 1e-4,
     roll_ramp_share: 0.5,
     knee_limiter_passes: 8,
+    smooth_waist_softness: 0.006,
+    smooth_waist_bound_share: 0.5,
 };
 
 impl Default for Tuning {

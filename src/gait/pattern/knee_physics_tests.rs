@@ -197,3 +197,44 @@ fn a_bad_jerk_limit_is_refused_naming_the_field() {
         );
     }
 }
+
+/// hoap1 and a request given as JSON (DESIGN 2): its plan and the knee bounds.
+fn hoap1_plan_of(request: serde_json::Value) -> (Model, PlanOutput, f64, f64) {
+    let model = crate::gait::robot::hoap1::model();
+    let r: PlanRequest = serde_json::from_value(request).unwrap();
+    let spec = r.resolve(&model).unwrap();
+    let (a, j) = (spec.options.knee_accel_limit, spec.options.knee_jerk_limit);
+    let out = plan(&model, &spec, &mut |_| true).unwrap();
+    (model, out, a, j)
+}
+
+/// Where the knee limiter's passes do not settle (the two legs' waist targets keep
+/// moving each other), the smooth waist shapes the knees: a short gait's, a turning
+/// footstep plan's (the digest's), and the default gait's at half the default jerk
+/// bound. Each keeps all the knee physics.
+#[test]
+fn the_smooth_waist_shapes_the_knees_where_the_limiter_does_not_settle() {
+    let footsteps = serde_json::json!([
+        {"x": 0.0, "y": 0.039, "side": "left"}, {"x": 0.0, "y": -0.039, "side": "right"},
+        {"x": 0.05, "y": 0.045, "yaw": 0.1, "side": "left", "duration": 1.2},
+        {"x": 0.1, "y": -0.035, "yaw": 0.1, "side": "right"},
+        {"x": 0.1, "y": 0.045, "yaw": 0.1, "side": "left"}
+    ]);
+    for (label, request) in [
+        (
+            "4 steps of 0.03 m at 1 s",
+            serde_json::json!({"gait": {"steps": 4, "step_length": 0.03, "step_period": 1.0}}),
+        ),
+        (
+            "a turning footstep plan",
+            serde_json::json!({"footsteps": footsteps}),
+        ),
+        (
+            "knee_jerk_limit 5e3",
+            serde_json::json!({"gait": {}, "options": {"knee_jerk_limit": 5e3}}),
+        ),
+    ] {
+        let (model, out, a, j) = hoap1_plan_of(request);
+        assert_knee_physics(label, &model, a, j, &out);
+    }
+}

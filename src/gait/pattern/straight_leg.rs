@@ -325,18 +325,34 @@ pub struct StraightLegHooks<'a> {
     search: Option<IndexSearch>,
     /// The height each sample asked for at the last iteration, COG terms, m.
     desired: Vec<f64>,
+    /// The converged search's waist heights, m (knee shaping's input).
+    searched_z: Vec<f64>,
+    /// Knee shaping's softness delta, m (see [`StraightLegHooks::shape_waist`]).
+    softness: f64,
 }
 
-/// The two stages of a straight-leg plan's convergent calculation (DESIGN 1.4).
+/// The stages of a straight-leg plan's convergent calculation (DESIGN 1.4): the
+/// search, then knee shaping in one of two ways.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum HookStage {
     /// The waist height search (`index` or `reach`), with the stance knees'
     /// acceleration limit.
     Search,
-    /// From the converged search: the heights stay, every knee (stance and swing) is
-    /// limited in acceleration and jerk, the waist follows the limited knees, and the
-    /// first loop settles x and y on that.
-    KneeShaping,
+    /// Knee shaping, first way: from the converged search the heights stay, every
+    /// knee (stance and swing) is raised to a series within the acceleration and jerk
+    /// bounds, the waist follows the raised knees in passes, and the first loop
+    /// settles x and y on that.
+    KneeLimiter,
+    /// Knee shaping, second way, where the first leaves a bound broken (the two
+    /// legs' waist targets keep moving each other): the waist in closed form from
+    /// smooth series ([`StraightLegHooks::shape_waist`]).
+    SmoothWaist,
+}
+
+impl HookStage {
+    fn is_shaping(self) -> bool {
+        self != HookStage::Search
+    }
 }
 
 /// State of the index search (the modified step 4 made to converge, DESIGN 1.4):
@@ -423,6 +439,8 @@ impl<'a> StraightLegHooks<'a> {
             last_heights: Vec::new(),
             limited_samples: 0,
             desired: Vec::new(),
+            searched_z: Vec::new(),
+            softness: 0.0,
             search: (options.height_search == Some(HeightSearch::Index)).then(|| IndexSearch {
                 step: vec![options.circle_radius.unwrap_or(0.0); inputs.len()],
                 sign: vec![0; inputs.len()],
@@ -845,7 +863,7 @@ impl StraightLegHooks<'_> {
                     self.knee.extend_from_slice(&original);
                     limit_acceleration(&mut self.knee, bounds.accel, inputs.dt)
                 }
-                HookStage::KneeShaping => {
+                HookStage::KneeLimiter | HookStage::SmoothWaist => {
                     raise_to_bounds(&original, &free, bounds, &mut self.knee).changed
                 }
             };
@@ -874,6 +892,79 @@ impl StraightLegHooks<'_> {
             }
         }
         target_z
+    }
+
+    /// Knee shaping (DESIGN 1.4): the waist height of every sample in closed form
+    /// from smooth series, so that both knees are smooth (no ping-pong between legs).
+    ///
+    /// Near straight a leg's knee bend b and its slack s (the waist's distance below
+    /// the highest z that leg reaches, R, Eq. 21) are tied by s ~ c b^2, c = L1 L2 /
+    /// (2 (L1 + L2)): b ~ sqrt(s / c). So b is smooth where s is a smooth square. The
+    /// waist is z = softmin_delta(R_left, R_right) - sigma^2:
+    /// - softmin_delta(a, b) = min - delta ln(1 + exp(-|a - b| / delta)) makes each
+    ///   leg's slack delta ln(1 + exp(x)) for a smooth x, whose square root is smooth:
+    ///   where the two legs' reaches cross (the swing leg reaching forward), both knees
+    ///   bend a little and neither snaps onto straight;
+    /// - sigma is the square root of the search's depth below min(R_left, R_right),
+    ///   raised to a series within the knee bounds times sqrt(c): where the search
+    ///   dips, the knees bend and straighten again with bounded acceleration and jerk.
+    fn shape_waist(
+        &mut self,
+        model: &Model,
+        inputs: &LoopInputs,
+        state: &mut LoopState,
+    ) -> Result<(), PlanError> {
+        let n = state.len();
+        let c = Side::BOTH
+            .iter()
+            .map(|&side| {
+                let leg = model.leg(side);
+                leg.thigh * leg.shank / (2.0 * (leg.thigh + leg.shank))
+            })
+            .fold(f64::INFINITY, f64::min);
+        let share = TUNING.smooth_waist_bound_share;
+        let bounds = SeriesBounds {
+            accel: self.options.knee_accel_limit * c.sqrt() * share,
+            jerk: self.options.knee_jerk_limit * c.sqrt() * share,
+            dt: inputs.dt,
+        };
+        let mut caps = Vec::with_capacity(n);
+        let mut root = Vec::with_capacity(n);
+        for t in 0..n {
+            let w = state.waist[t].translation.vector;
+            let cap = Side::BOTH.map(|side| {
+                waist_z_for_knee_bend(
+                    model,
+                    side,
+                    [w.x, w.y],
+                    &inputs.waist_rot[t],
+                    &inputs.feet[t][side.index()],
+                    0.0,
+                )
+            });
+            let lowest = cap[0]
+                .unwrap_or(f64::INFINITY)
+                .min(cap[1].unwrap_or(f64::INFINITY));
+            root.push((lowest - self.searched_z[t]).max(0.0).sqrt());
+            caps.push(cap);
+        }
+        let free = vec![false; n];
+        let mut sigma = Vec::new();
+        raise_to_bounds(&root, &free, bounds, &mut sigma);
+        let delta = self.softness;
+        for t in 0..n {
+            let z = match caps[t] {
+                [Some(a), Some(b)] => smooth_min(a, b, delta),
+                [Some(a), None] | [None, Some(a)] => a,
+                [None, None] => continue,
+            } - sigma[t] * sigma[t];
+            self.move_waist_z(model, inputs, state, t, z)?;
+        }
+        refresh_bodies(self.bodies, state);
+        for t in 0..n {
+            state.cog_target[t][2] = state.cog[t][2];
+        }
+        Ok(())
     }
 
     /// Moves the waist of sample `t` to height `z` (never above what every leg
@@ -921,9 +1012,13 @@ impl LoopHooks for StraightLegHooks<'_> {
         state: &mut LoopState,
     ) -> Result<bool, PlanError> {
         let n = state.len();
+        if self.stage == HookStage::SmoothWaist {
+            self.shape_waist(model, inputs, state)?;
+            return Ok(false);
+        }
         let passes = match self.stage {
             HookStage::Search => 3,
-            HookStage::KneeShaping => TUNING.knee_limiter_passes,
+            HookStage::KneeLimiter | HookStage::SmoothWaist => TUNING.knee_limiter_passes,
         };
         let mut changed = vec![false; n];
         for _pass in 0..passes {
@@ -962,7 +1057,7 @@ impl LoopHooks for StraightLegHooks<'_> {
         inputs: &LoopInputs,
         state: &mut LoopState,
     ) -> Result<(), PlanError> {
-        if self.stage == HookStage::KneeShaping {
+        if self.stage.is_shaping() {
             // The heights are the search's, reshaped only by the knee limits; the
             // first loop corrects x and y.
             return Ok(());
@@ -1224,11 +1319,12 @@ pub fn plan_straight_leg_with(
     })
 }
 
-/// The knee-shaping stage (DESIGN 1.4, [`HookStage::KneeShaping`]) from a converged
-/// height search in `state`: the loop runs again with `hooks` in that stage. Returns
-/// its outcome where it converged with every knee within its bounds
-/// ([`check_knee_bounds`]) and every joint within its limits; otherwise `state` is
-/// the search's again and the result `None` (the plan is the search's,
+/// Knee shaping (DESIGN 1.4) from a converged height search in `state`: the loop
+/// runs again with `hooks` in [`HookStage::KneeLimiter`], and where that does not
+/// converge or leaves a bound broken, in [`HookStage::SmoothWaist`]. Returns the
+/// outcome of the first that converges with every knee within its bounds
+/// ([`check_knee_bounds`]) and every joint within its limits; where neither does,
+/// `state` is the search's again and the result `None` (the plan is the search's,
 /// `metrics.knee_shaped: false`). Only cancellation is an error.
 fn shape_knees(
     model: &Model,
@@ -1240,38 +1336,44 @@ fn shape_knees(
     progress: &mut ProgressFn,
 ) -> Result<Option<LoopOutcome>, PlanError> {
     let searched = state.clone();
-    hooks.stage = HookStage::KneeShaping;
-    let shaped = run(
-        model,
-        &prepared.bodies,
-        &prepared.inputs,
-        state,
-        cfg,
-        hooks,
-        progress,
-    );
-    let accepted = match shaped {
-        Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
-        Ok(outcome) if outcome.converged => {
-            let within = check_knee_bounds(model, options, prepared.inputs.dt, &state.q_leg)
-                .is_ok()
-                && finish_trajectory(model, prepared, state, options.ramp_s)
-                    .is_ok_and(|(traj, _)| check_joint_limits(model, &traj).is_ok());
-            within.then_some(outcome)
+    hooks.searched_z = state.waist.iter().map(|w| w.translation.vector.z).collect();
+    hooks.softness = TUNING.smooth_waist_softness * leg_scale(model);
+    for stage in [HookStage::KneeLimiter, HookStage::SmoothWaist] {
+        hooks.stage = stage;
+        let shaped = run(
+            model,
+            &prepared.bodies,
+            &prepared.inputs,
+            state,
+            cfg,
+            hooks,
+            progress,
+        );
+        let accepted = match shaped {
+            Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
+            Ok(outcome) if outcome.converged => {
+                let within = check_knee_bounds(model, options, prepared.inputs.dt, &state.q_leg)
+                    .is_ok()
+                    && finish_trajectory(model, prepared, state, options.ramp_s)
+                        .is_ok_and(|(traj, _)| check_joint_limits(model, &traj).is_ok());
+                within.then_some(outcome)
+            }
+            Ok(_) | Err(_) => None,
+        };
+        if accepted.is_some() {
+            return Ok(accepted);
         }
-        Ok(_) | Err(_) => None,
-    };
-    if accepted.is_none() {
-        *state = searched;
+        *state = searched.clone();
     }
-    Ok(accepted)
+    Ok(None)
 }
 
 /// The knee-shaping stage's promise (DESIGN 1.4): every knee's acceleration and jerk
 /// (second and third differences of the solved bends) within `options.knee_accel_limit`
 /// and `options.knee_jerk_limit`. The limiter's passes can leave a violation where the
-/// two legs keep moving each other's waist; then the caller keeps the search's plan
-/// and says so (`metrics.knee_shaped: false`).
+/// two legs keep moving each other's waist, and the smooth waist one where its
+/// softness is too small for the bound; then the caller tries the next way or keeps
+/// the search's plan and says so (`metrics.knee_shaped: false`).
 fn check_knee_bounds(
     model: &Model,
     options: &OptionsSpec,
@@ -1300,6 +1402,14 @@ fn check_knee_bounds(
     Ok(())
 }
 
+/// A smooth minimum of `a` and `b`, m: min(a, b) - delta ln(1 + exp(-|a - b| /
+/// delta)), i.e. -delta ln(exp(-a / delta) + exp(-b / delta)). It lies below both,
+/// delta ln 2 below at a = b, and each argument's excess over it, delta ln(1 + exp(x)),
+/// x = (a - b) / delta or its negative, has a smooth square root.
+pub fn smooth_min(a: f64, b: f64, delta: f64) -> f64 {
+    a.min(b) - delta * (-(a - b).abs() / delta).exp().ln_1p()
+}
+
 /// Straight-leg convergence also needs max |change of waist z| below this, m
 /// (DESIGN 1.3 step 5).
 pub const WAIST_Z_TOLERANCE: f64 = 1e-5;
@@ -1311,6 +1421,38 @@ mod tests {
     use crate::gait::robot::model::{Data, forward_kinematics, translation};
     use crate::gait::robot::posture::standing_posture;
     use approx::assert_relative_eq;
+
+    /// The smooth minimum lies below both arguments, delta ln 2 below at a tie, and
+    /// is the minimum far from one; as two reaches cross at a steady rate, each leg's
+    /// knee ~ sqrt(its excess) has bounded third differences (a clamp to min(a, b)
+    /// has an unbounded one where the excess leaves 0 as sqrt(t)).
+    #[test]
+    fn smooth_min_gives_each_leg_a_smooth_root_excess() {
+        let delta = 1e-3;
+        assert_relative_eq!(smooth_min(0.3, 0.3, delta), 0.3 - delta * 2f64.ln());
+        assert_relative_eq!(smooth_min(0.3, 0.32, delta), 0.3, epsilon = 1e-10);
+        assert_relative_eq!(smooth_min(0.32, 0.3, delta), 0.3, epsilon = 1e-10);
+        // a crosses b at 0.05 m/s, sampled every 5 ms
+        let (dt, rate, b) = (0.005, 0.05, 0.3);
+        let root = |t: f64, z: f64| (b + rate * t - z).sqrt();
+        let series =
+            |f: &dyn Fn(f64) -> f64| -> Vec<f64> { (-40..=40).map(|k| f(k as f64 * dt)).collect() };
+        let smooth = series(&|t| root(t, smooth_min(b + rate * t, b, delta)));
+        let clamped = series(&|t| root(t, (b + rate * t).min(b)));
+        let peak3 = |y: &[f64]| {
+            y.windows(4)
+                .map(|w| (w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]).abs() / dt.powi(3))
+                .fold(0.0, f64::max)
+        };
+        for (t, z) in [(-0.2, b + rate * -0.2), (0.0, b), (0.2, b)] {
+            assert!(smooth_min(b + rate * t, b, delta) <= z + 1e-15);
+        }
+        // the bound: sqrt(delta) (rate / delta)^3 times an O(1) factor of the
+        // function sqrt(ln(1 + e^x)), whose third derivative stays below 0.2
+        let bound = delta.sqrt() * (rate / delta).powi(3) * 0.2;
+        assert!(peak3(&smooth) < bound, "{} vs {bound}", peak3(&smooth));
+        assert!(peak3(&clamped) > 10.0 * peak3(&smooth));
+    }
 
     #[test]
     fn circle_search_finds_the_downhill_neighbour() {
