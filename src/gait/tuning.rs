@@ -125,11 +125,22 @@ pub struct Tuning {
     /// Passes of the knee limiter per iteration (limit every knee, move the waist; a
     /// moved waist bends the other knee too). Default 8.
     pub knee_limiter_passes: usize,
-    /// Knee shaping's second way, the smooth waist: the softness delta of the smooth
-    /// minimum of the two legs' reaches, share of L. Default 0.006 (1.4 mm on hoap1).
-    /// Fitted on hoap1's default request forced onto this way: at 0.003 the knee torque
-    /// RMS is 1.4 points better but the peak jerk 20 % higher and the footstep plan's
-    /// 6.4e3 rad/s^3; at 0.0015 a short gait's knees leave the 1e4 rad/s^3 bound.
+    /// The smooth waist's blend time tau, s: where the two legs' reaches cross at a
+    /// rate v, the smooth minimum's width is about tau v, so the blend lasts about
+    /// tau (`straight_leg::blend_width`). Default 0.03 (hoap1's default request: 2.1
+    /// spells a cycle, knee jerk 5.7e3 rad/s^3; at 0.06 the knee torque RMS is 2
+    /// points worse and a 5e3 jerk bound gives a ZMP error of 7.8 mm; a 4-step 1 s
+    /// gait settles at neither).
+    pub smooth_waist_blend_s: f64,
+    /// The smallest width of that blend, share of L. Default 1e-5 (2.2 um on hoap1,
+    /// below the 25 um `height_margin`: at 1e-3 the blend alone bends a knee that the
+    /// two reaches hold at straight past the 2 deg that counts as straight).
+    pub smooth_waist_floor: f64,
+    /// The smooth waist's last way: a blend of this width everywhere, share of L.
+    /// Default 0.006 (1.4 mm on hoap1). It shapes hoap1's 4-step 1 s gait (knee jerk
+    /// 4.9e3 rad/s^3) at the cost of the straight spells (1.0 a cycle): where the
+    /// reaches stay close the knees stay bent by a few degrees. At 0.0015 that gait's
+    /// knees leave the 1e4 rad/s^3 bound.
     pub smooth_waist_softness: f64,
     /// The smooth waist's bounds on the square root of the search's depth below the
     /// reach, share of the knee bounds (times sqrt(c), see
@@ -168,6 +179,8 @@ pub const TUNING: Tuning = Tuning {
     roll_reach_slack: 1e-4,
     roll_ramp_share: 0.5,
     knee_limiter_passes: 8,
+    smooth_waist_blend_s: 0.03,
+    smooth_waist_floor: 1e-5,
     smooth_waist_softness: 0.006,
     smooth_waist_bound_share: 0.5,
 };

@@ -327,8 +327,6 @@ pub struct StraightLegHooks<'a> {
     desired: Vec<f64>,
     /// The converged search's waist heights, m (knee shaping's input).
     searched_z: Vec<f64>,
-    /// Knee shaping's softness delta, m (see [`StraightLegHooks::shape_waist`]).
-    softness: f64,
 }
 
 /// The stages of a straight-leg plan's convergent calculation (DESIGN 1.4): the
@@ -343,10 +341,22 @@ enum HookStage {
     /// bounds, the waist follows the raised knees in passes, and the first loop
     /// settles x and y on that.
     KneeLimiter,
-    /// Knee shaping, second way, where the first leaves a bound broken (the two
-    /// legs' waist targets keep moving each other): the waist in closed form from
-    /// smooth series ([`StraightLegHooks::shape_waist`]).
-    SmoothWaist,
+    /// Knee shaping by the smooth waist: the waist in closed form from smooth series
+    /// ([`StraightLegHooks::shape_waist`]), the blend between the two legs' reaches
+    /// as wide as the given rule says.
+    SmoothWaist(Blend),
+}
+
+/// How wide the smooth waist's blend between the two legs' reaches is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Blend {
+    /// Following the rate at which the reaches cross ([`blend_width`] with
+    /// `TUNING.smooth_waist_blend_s` and `smooth_waist_floor`): the knees bend only
+    /// where a fast crossing needs it, so the stance knees keep their straight spells.
+    Following,
+    /// `TUNING.smooth_waist_softness` everywhere: wider where the reaches stay close,
+    /// for plans whose crossings the first rule leaves too sharp.
+    Constant,
 }
 
 impl HookStage {
@@ -440,7 +450,6 @@ impl<'a> StraightLegHooks<'a> {
             limited_samples: 0,
             desired: Vec::new(),
             searched_z: Vec::new(),
-            softness: 0.0,
             search: (options.height_search == Some(HeightSearch::Index)).then(|| IndexSearch {
                 step: vec![options.circle_radius.unwrap_or(0.0); inputs.len()],
                 sign: vec![0; inputs.len()],
@@ -863,7 +872,7 @@ impl StraightLegHooks<'_> {
                     self.knee.extend_from_slice(&original);
                     limit_acceleration(&mut self.knee, bounds.accel, inputs.dt)
                 }
-                HookStage::KneeLimiter | HookStage::SmoothWaist => {
+                HookStage::KneeLimiter | HookStage::SmoothWaist(_) => {
                     raise_to_bounds(&original, &free, bounds, &mut self.knee).changed
                 }
             };
@@ -913,6 +922,7 @@ impl StraightLegHooks<'_> {
         model: &Model,
         inputs: &LoopInputs,
         state: &mut LoopState,
+        blend: Blend,
     ) -> Result<(), PlanError> {
         let n = state.len();
         let c = Side::BOTH
@@ -951,8 +961,25 @@ impl StraightLegHooks<'_> {
         let free = vec![false; n];
         let mut sigma = Vec::new();
         raise_to_bounds(&root, &free, bounds, &mut sigma);
-        let delta = self.softness;
+        let gap: Vec<f64> = caps
+            .iter()
+            .map(|c| match c {
+                [Some(a), Some(b)] => a - b,
+                _ => 0.0,
+            })
+            .collect();
+        let scale = leg_scale(model);
+        let width = match blend {
+            Blend::Following => blend_width(
+                &gap,
+                inputs.dt,
+                TUNING.smooth_waist_blend_s,
+                TUNING.smooth_waist_floor * scale,
+            ),
+            Blend::Constant => vec![TUNING.smooth_waist_softness * scale; n],
+        };
         for t in 0..n {
+            let delta = width[t];
             let z = match caps[t] {
                 [Some(a), Some(b)] => smooth_min(a, b, delta),
                 [Some(a), None] | [None, Some(a)] => a,
@@ -1012,13 +1039,13 @@ impl LoopHooks for StraightLegHooks<'_> {
         state: &mut LoopState,
     ) -> Result<bool, PlanError> {
         let n = state.len();
-        if self.stage == HookStage::SmoothWaist {
-            self.shape_waist(model, inputs, state)?;
+        if let HookStage::SmoothWaist(blend) = self.stage {
+            self.shape_waist(model, inputs, state, blend)?;
             return Ok(false);
         }
         let passes = match self.stage {
             HookStage::Search => 3,
-            HookStage::KneeLimiter | HookStage::SmoothWaist => TUNING.knee_limiter_passes,
+            HookStage::KneeLimiter | HookStage::SmoothWaist(_) => TUNING.knee_limiter_passes,
         };
         let mut changed = vec![false; n];
         for _pass in 0..passes {
@@ -1320,12 +1347,17 @@ pub fn plan_straight_leg_with(
 }
 
 /// Knee shaping (DESIGN 1.4) from a converged height search in `state`: the loop
-/// runs again with `hooks` in [`HookStage::KneeLimiter`], and where that does not
-/// converge or leaves a bound broken, in [`HookStage::SmoothWaist`]. Returns the
-/// outcome of the first that converges with every knee within its bounds
-/// ([`check_knee_bounds`]) and every joint within its limits; where neither does,
-/// `state` is the search's again and the result `None` (the plan is the search's,
-/// `metrics.knee_shaped: false`). Only cancellation is an error.
+/// runs again with `hooks` in each way of shaping until one converges with every knee
+/// within its bounds ([`check_knee_bounds`]) and every joint within its limits:
+/// 1. the smooth waist with the blend following the crossings (the smoothest knees
+///    and the least energy on hoap1 and OP3);
+/// 2. the knee limiter's passes (TALOS, whose crossings the first leaves too sharp);
+/// 3. the smooth waist with a constant blend (short gaits, where the limiter's passes
+///    do not settle).
+///
+/// Returns that way's outcome. Where none does, `state` is the search's again and the
+/// result `None` (the plan is the search's, `metrics.knee_shaped: false`). Only
+/// cancellation is an error.
 fn shape_knees(
     model: &Model,
     prepared: &Prepared,
@@ -1337,8 +1369,11 @@ fn shape_knees(
 ) -> Result<Option<LoopOutcome>, PlanError> {
     let searched = state.clone();
     hooks.searched_z = state.waist.iter().map(|w| w.translation.vector.z).collect();
-    hooks.softness = TUNING.smooth_waist_softness * leg_scale(model);
-    for stage in [HookStage::KneeLimiter, HookStage::SmoothWaist] {
+    for stage in [
+        HookStage::SmoothWaist(Blend::Following),
+        HookStage::KneeLimiter,
+        HookStage::SmoothWaist(Blend::Constant),
+    ] {
         hooks.stage = stage;
         let shaped = run(
             model,
@@ -1400,6 +1435,29 @@ fn check_knee_bounds(
         }
     }
     Ok(())
+}
+
+/// The smooth minimum's width per sample, m: `floor` where the gap between the two
+/// legs' reaches (`gap`, m, per sample `dt` s) holds, growing as tau x its rate where
+/// it changes (sqrt(floor^2 + (tau rate)^2)), then averaged over +-tau so that it is
+/// itself smooth: a crossing at rate v blends over about tau seconds, and a slow one
+/// costs the knees no more bend than it needs.
+pub fn blend_width(gap: &[f64], dt: f64, tau: f64, floor: f64) -> Vec<f64> {
+    let n = gap.len();
+    let raw: Vec<f64> = (0..n)
+        .map(|t| {
+            let (lo, hi) = (t.saturating_sub(1), (t + 1).min(n - 1));
+            let rate = (gap[hi] - gap[lo]) / ((hi - lo).max(1) as f64 * dt);
+            (floor * floor + (tau * rate).powi(2)).sqrt()
+        })
+        .collect();
+    let half = (tau / dt).round() as usize;
+    (0..n)
+        .map(|t| {
+            let (lo, hi) = (t.saturating_sub(half), (t + half).min(n - 1));
+            raw[lo..=hi].iter().sum::<f64>() / (hi - lo + 1) as f64
+        })
+        .collect()
 }
 
 /// A smooth minimum of `a` and `b`, m: min(a, b) - delta ln(1 + exp(-|a - b| /

@@ -191,8 +191,8 @@ fn rolled_stance_hip_torque_falls_as_the_roll_and_masses_predict() {
 
 /// The rolled plan: every foot on its planned path within 0.1 mm, the ZMP by the same
 /// rule as at fixed attitude (max 3 mm, margin 5 mm, RMS at most max(1.5 x the
-/// baseline's, 2 mm)), every joint and drive limit held, the knees shaped, and the
-/// baseline rolling exactly as the plan.
+/// baseline's, 2 mm)), every joint and drive limit held, at least 2 straight spells a
+/// cycle, the knees shaped, and the baseline rolling exactly as the plan.
 #[test]
 fn rolled_plan_keeps_feet_zmp_and_limits() {
     let m = hoap1::model();
@@ -236,10 +236,8 @@ fn rolled_plan_keeps_feet_zmp_and_limits() {
         assert!(x.motor_rms_torque_ratio.unwrap() <= 1.0);
         assert!(x.motor_voltage_ratio.unwrap() <= 1.0);
     }
+    assert!(mx.knee_straight_spells_per_cycle.unwrap() >= 2.0);
     // The knees are shaped (DESIGN 1.4): within their acceleration and jerk bounds.
-    // (The smooth waist shapes them here, and its stance knees stay within a few
-    // degrees of straight but mostly above the 2 deg that counts as straight: 0.2
-    // spells a cycle, against 2.0 when this plan's knees snapped onto straight.)
     let o = &spec_with(&m, unload).options;
     crate::gait::pattern::knee_physics_tests::assert_knee_physics(
         "unload_hip",

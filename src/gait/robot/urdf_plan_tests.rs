@@ -244,13 +244,17 @@ fn op3_and_talos_knees_stop_smoothly() {
     let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
     let o = &spec.options;
     assert_knee_physics(file, &op3, o.knee_accel_limit, o.knee_jerk_limit, &out);
-    // The reflected rotor inertia (J_m G^2 qdd): 5.3 % of OP3's energy, printed
-    // (issue 13 asks for less than 5 %: not met; a tighter jerk bound, 5e3, brings it
-    // to 4.7 % but the knee shaping does not settle there).
+    // The reflected rotor inertia (J_m G^2 qdd) is below 5 % of OP3's energy (3.3 %
+    // with the smooth waist; 5.3 % with the knee limiter's passes, whose knees reach
+    // 148 rad/s^2).
     let share = rotor_energy_share(&op3, &out);
     eprintln!(
         "{file}: the rotor inertia is {:.1} % of the energy",
         share * 100.0
+    );
+    assert!(
+        share < 0.05,
+        "{file}: the rotor inertia is {share} of the energy"
     );
 
     let file = "talos_reduced.urdf";
