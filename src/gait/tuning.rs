@@ -128,14 +128,19 @@ pub struct Tuning {
     /// The smooth waist's blend time tau, s: where the two legs' reaches cross at a
     /// rate v, the smooth minimum's width is about tau v, so the blend lasts about
     /// tau (`straight_leg::blend_width`). Default 0.03 (hoap1's default request: 2.1
-    /// spells a cycle, knee jerk 5.7e3 rad/s^3; at 0.06 the knee torque RMS is 2
-    /// points worse and a 5e3 jerk bound gives a ZMP error of 7.8 mm; a 4-step 1 s
-    /// gait settles at neither).
+    /// spells a cycle; at 0.06 the knee torque RMS is 2 points worse and a 5e3 jerk
+    /// bound gives a ZMP error of 7.8 mm; a 4-step 1 s gait settles at neither).
     pub smooth_waist_blend_s: f64,
     /// The smallest width of that blend, share of L. Default 1e-5 (2.2 um on hoap1,
     /// below the 25 um `height_margin`: at 1e-3 the blend alone bends a knee that the
     /// two reaches hold at straight past the 2 deg that counts as straight).
     pub smooth_waist_floor: f64,
+    /// The smooth waist's start for its root depth: a smooth upper envelope over
+    /// windows of this many seconds (running maximum over +-3 windows, then three
+    /// running means), which the limiter then brings within its bounds. Default 0.02
+    /// (hoap1 default request: 12.94 J a cycle and 36 iterations; at 0.01, 13.06 J and
+    /// 32; at 0.04, 12.91 J but the footstep plan's spells fall to 1.7 a cycle).
+    pub smooth_waist_envelope_s: f64,
     /// The smooth waist's last way: a blend of this width everywhere, share of L.
     /// Default 0.006 (1.4 mm on hoap1). It shapes hoap1's 4-step 1 s gait (knee jerk
     /// 4.9e3 rad/s^3) at the cost of the straight spells (1.0 a cycle): where the
@@ -181,6 +186,7 @@ pub const TUNING: Tuning = Tuning {
     knee_limiter_passes: 8,
     smooth_waist_blend_s: 0.03,
     smooth_waist_floor: 1e-5,
+    smooth_waist_envelope_s: 0.02,
     smooth_waist_softness: 0.006,
     smooth_waist_bound_share: 0.5,
 };

@@ -1,8 +1,8 @@
 //! Tests that tell the index search (`height_search: index`, DESIGN 1.4) from the reach
 //! cap: each one fails if the index, its options or its history stop mattering.
 
-use super::straight_leg::{SyntheticIndex, plan_straight_leg, plan_straight_leg_with};
-use crate::gait::evaluation::metrics::{SPELL_BREAK_DEG, knee_bend};
+use super::straight_leg::{SearchProbe, SyntheticIndex, plan_straight_leg, plan_straight_leg_with};
+use crate::gait::evaluation::metrics::{STRAIGHT_DEG, knee_bend};
 use crate::gait::output::PlanOutput;
 use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::{HeightSearch, KneeIndex, PlanSpec};
@@ -87,7 +87,11 @@ fn synthetic_bowl(waist: &Isometry3<f64>, _stance_reach: f64) -> f64 {
 fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
     let (m, spec) = hoap1_spec(|o| o.height_search = Some(HeightSearch::Index));
     let f: SyntheticIndex = synthetic_bowl;
-    let out = plan_straight_leg_with(&m, &spec, &mut |_| true, Some(f)).unwrap();
+    let probe = SearchProbe {
+        synthetic: Some(f),
+        ..Default::default()
+    };
+    let out = plan_straight_leg_with(&m, &spec, &mut |_| true, probe).unwrap();
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
     assert_eq!(out.metrics.height_stationary, Some(true));
     let z = waist_z(&out);
@@ -118,22 +122,31 @@ fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
 }
 
 /// -Delta H acts: with a lower ZMP error threshold the search lowers the waist where the
-/// knee is straight, and the ZMP error max falls. (0.001 m, not the 0.0005: at
+/// knee is straight (the search's plans, before knee shaping, which may shape the two
+/// requests' waists in different ways), and the ZMP error max of the plan falls
+/// (shaped or not). (0.001 m, not the 0.0005: at
 /// 0.0007 m and below the search does not converge within the close-envelope budget on
 /// this request and the reach ladder makes the plan, which `index_plan` rejects.)
 #[test]
 fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
-    let (m, default) = index_plan(|_| {});
-    let (_, low) = index_plan(|o| o.zmp_error_threshold = Some(0.001));
+    let searched = |f: fn(&mut PlanOptions)| {
+        let (m, spec) = hoap1_spec(f);
+        let probe = SearchProbe {
+            skip_knee_shaping: true,
+            ..Default::default()
+        };
+        let out = plan_straight_leg_with(&m, &spec, &mut |_| true, probe).unwrap();
+        assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
+        (m, out)
+    };
+    let (m, default) = searched(|_| {});
+    let (_, low) = searched(|o| o.zmp_error_threshold = Some(0.001));
     let (zd, zl) = (waist_z(&default), waist_z(&low));
-    // the largest lowering where a stance knee of the default plan is near straight:
-    // within SPELL_BREAK_DEG, the bend that ends a straight spell (the knee shaping
-    // after the search spreads a lowering over the samples around the spell, 33 um
-    // of its 0.15 mm within STRAIGHT_DEG itself)
+    // the largest lowering where a stance knee of the default plan is straight
     let straight = |t: usize| {
         let s = &default.trajectory.samples[t];
         Side::BOTH.iter().any(|&side| {
-            s.support.is_stance(side) && knee_bend(&m, side, &s.q).to_degrees() < SPELL_BREAK_DEG
+            s.support.is_stance(side) && knee_bend(&m, side, &s.q).to_degrees() < STRAIGHT_DEG
         })
     };
     let (t, lowered) = (0..zd.len())
@@ -147,8 +160,16 @@ fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
     // and nowhere raised
     let raised = (0..zd.len()).map(|t| zl[t] - zd[t]).fold(0.0, f64::max);
     assert!(raised < 1e-6, "raised by {raised} m");
-    let (ed, el) = (default.metrics.zmp_error_max_m, low.metrics.zmp_error_max_m);
-    assert!(el < ed, "ZMP error max {el} m, default threshold {ed} m");
+    for (default, low) in [
+        (default, low),
+        (
+            index_plan(|_| {}).1,
+            index_plan(|o| o.zmp_error_threshold = Some(0.001)).1,
+        ),
+    ] {
+        let (ed, el) = (default.metrics.zmp_error_max_m, low.metrics.zmp_error_max_m);
+        assert!(el < ed, "ZMP error max {el} m, default threshold {ed} m");
+    }
 }
 
 /// Doubling the circle radius changes the waist trajectory by at least 0.1 mm.

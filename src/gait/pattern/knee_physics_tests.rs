@@ -210,8 +210,8 @@ fn hoap1_plan_of(request: serde_json::Value) -> (Model, PlanOutput, f64, f64) {
 
 /// Where the knee limiter's passes do not settle (the two legs' waist targets keep
 /// moving each other), the smooth waist shapes the knees: a short gait's, a turning
-/// footstep plan's (the digest's), and the default gait's at half the default jerk
-/// bound. Each keeps all the knee physics.
+/// footstep plan's (the digest's), and the default gait's at a half and a quarter of
+/// the default jerk bound. Each keeps all the knee physics.
 #[test]
 fn the_smooth_waist_shapes_the_knees_where_the_limiter_does_not_settle() {
     let footsteps = serde_json::json!([
@@ -232,6 +232,10 @@ fn the_smooth_waist_shapes_the_knees_where_the_limiter_does_not_settle() {
         (
             "knee_jerk_limit 5e3",
             serde_json::json!({"gait": {}, "options": {"knee_jerk_limit": 5e3}}),
+        ),
+        (
+            "knee_jerk_limit 2.5e3",
+            serde_json::json!({"gait": {}, "options": {"knee_jerk_limit": 2.5e3}}),
         ),
     ] {
         let (model, out, a, j) = hoap1_plan_of(request);

@@ -58,14 +58,14 @@ use super::constant_height::{
 use super::convergence::{
     LoopConfig, LoopHooks, LoopInputs, LoopOutcome, LoopState, refresh_bodies, run,
 };
-use super::joint_limiter::{SeriesBounds, peak_derivatives, raise_to_bounds};
+use super::joint_limiter::{SeriesBounds, limit_series, peak_derivatives, raise_to_bounds};
 use super::waist_height::{HeightScratch, closing, opening};
 use crate::gait::evaluation::dynamics::{add_dynamics, load_sharing};
 use crate::gait::evaluation::knee_index::{
     ksi_from_axis, kti_quasi_static_from_axis, weighted_by_share,
 };
 use crate::gait::evaluation::limits::check_joint_limits;
-use crate::gait::evaluation::metrics::kinematic_metrics;
+use crate::gait::evaluation::metrics::{kinematic_metrics, knee_straight_stats};
 use crate::gait::output::{
     BaselineOutput, Metrics, PlanError, PlanOutput, Progress, ProgressFn, Stage, Support,
     Trajectory,
@@ -327,6 +327,9 @@ pub struct StraightLegHooks<'a> {
     desired: Vec<f64>,
     /// The converged search's waist heights, m (knee shaping's input).
     searched_z: Vec<f64>,
+    /// The smooth waist's limited root depth sigma per sample, sqrt(m) (empty until
+    /// its stage's first iteration).
+    root_depth: Vec<f64>,
 }
 
 /// The stages of a straight-leg plan's convergent calculation (DESIGN 1.4): the
@@ -450,6 +453,7 @@ impl<'a> StraightLegHooks<'a> {
             limited_samples: 0,
             desired: Vec::new(),
             searched_z: Vec::new(),
+            root_depth: Vec::new(),
             search: (options.height_search == Some(HeightSearch::Index)).then(|| IndexSearch {
                 step: vec![options.circle_radius.unwrap_or(0.0); inputs.len()],
                 sign: vec![0; inputs.len()],
@@ -958,9 +962,21 @@ impl StraightLegHooks<'_> {
             root.push((lowest - self.searched_z[t]).max(0.0).sqrt());
             caps.push(cap);
         }
+        // The limited root depth: at the stage's first iteration from a smooth upper
+        // envelope of the root (the limiter alone takes thousands of sweeps to lift a
+        // square root's cusp), then from the last iteration's as x and y settle.
         let free = vec![false; n];
-        let mut sigma = Vec::new();
-        raise_to_bounds(&root, &free, bounds, &mut sigma);
+        let start = if self.root_depth.len() == n {
+            std::mem::take(&mut self.root_depth)
+        } else {
+            let h = (TUNING.smooth_waist_envelope_s / inputs.dt).round() as usize;
+            let negated: Vec<f64> = root.iter().map(|r| -r).collect();
+            let (mut lower, mut scratch) = (Vec::new(), Vec::new());
+            smooth_lower_envelope(&negated, h.max(1), &mut lower, &mut scratch);
+            lower.iter().map(|v| -v).collect()
+        };
+        limit_series(&start, &root, &free, bounds, &mut self.root_depth);
+        let sigma = &self.root_depth;
         let gap: Vec<f64> = caps
             .iter()
             .map(|c| match c {
@@ -1189,16 +1205,25 @@ pub fn plan_straight_leg(
     spec: &PlanSpec,
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
-    plan_straight_leg_with(model, spec, progress, None)
+    plan_straight_leg_with(model, spec, progress, SearchProbe::default())
 }
 
-/// [`plan_straight_leg`] with the knee index of the search replaced by `synthetic`
-/// (tests of the search).
+/// What tests of the height search change in a straight-leg plan.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SearchProbe {
+    /// Replaces the knee index of the search.
+    pub synthetic: Option<SyntheticIndex>,
+    /// The plan is the search's: no knee shaping after it (`metrics.knee_shaped`
+    /// false), so a test sees what the search alone did.
+    pub skip_knee_shaping: bool,
+}
+
+/// [`plan_straight_leg`] with the search changed by `probe` (tests of the search).
 pub fn plan_straight_leg_with(
     model: &Model,
     spec: &PlanSpec,
     progress: &mut ProgressFn,
-    synthetic: Option<SyntheticIndex>,
+    probe: SearchProbe,
 ) -> Result<PlanOutput, PlanError> {
     let started = Instant::now();
     let baseline = plan_constant_height(model, spec, Stage::Baseline, progress, started)?;
@@ -1233,7 +1258,7 @@ pub fn plan_straight_leg_with(
                 StraightLegHooks::new(model, &prepared.bodies, &prepared.inputs, &spec.options);
             hooks.envelope = envelope;
             match hooks.search.as_mut() {
-                Some(search) if index => search.synthetic = synthetic,
+                Some(search) if index => search.synthetic = probe.synthetic,
                 _ => hooks.search = None,
             }
             let mut counting = |p: &Progress| {
@@ -1253,6 +1278,7 @@ pub fn plan_straight_leg_with(
             // Knee shaping from the converged search.
             let mut knee_shaped = false;
             if outcome.converged
+                && !probe.skip_knee_shaping
                 && let Some(shaped) = shape_knees(
                     model,
                     &prepared,
@@ -1348,12 +1374,14 @@ pub fn plan_straight_leg_with(
 
 /// Knee shaping (DESIGN 1.4) from a converged height search in `state`: the loop
 /// runs again with `hooks` in each way of shaping until one converges with every knee
-/// within its bounds ([`check_knee_bounds`]) and every joint within its limits:
+/// within its bounds ([`check_knee_bounds`]) and every joint within its limits, and,
+/// but for the last way, keeps the search's straight spells per cycle (up to 2):
 /// 1. the smooth waist with the blend following the crossings (the smoothest knees
 ///    and the least energy on hoap1 and OP3);
-/// 2. the knee limiter's passes (TALOS, whose crossings the first leaves too sharp);
-/// 3. the smooth waist with a constant blend (short gaits, where the limiter's passes
-///    do not settle).
+/// 2. the knee limiter's passes (TALOS, where the first keeps 1.3 spells a cycle of
+///    the search's 2.2);
+/// 3. the smooth waist with a constant blend (short gaits, where neither settles; it
+///    may cost spells: hoap1's 4-step 1 s gait keeps 1.0 a cycle of 2.0).
 ///
 /// Returns that way's outcome. Where none does, `state` is the search's again and the
 /// result `None` (the plan is the search's, `metrics.knee_shaped: false`). Only
@@ -1369,12 +1397,22 @@ fn shape_knees(
 ) -> Result<Option<LoopOutcome>, PlanError> {
     let searched = state.clone();
     hooks.searched_z = state.waist.iter().map(|w| w.translation.vector.z).collect();
-    for stage in [
-        HookStage::SmoothWaist(Blend::Following),
-        HookStage::KneeLimiter,
-        HookStage::SmoothWaist(Blend::Constant),
+    // Straight spells per cycle of a state's plan (None where it cannot be finished).
+    let steps = prepared.timeline.footprints.len() - 2;
+    let spells = |state: &LoopState| {
+        finish_trajectory(model, prepared, state, options.ramp_s)
+            .ok()
+            .map(|(traj, _)| knee_straight_stats(model, &traj, steps).1)
+    };
+    // The spells a way must keep (all but the last way): the search's, up to 2.
+    let kept = spells(state).unwrap_or(0.0).min(2.0);
+    for (stage, keeps_spells) in [
+        (HookStage::SmoothWaist(Blend::Following), true),
+        (HookStage::KneeLimiter, true),
+        (HookStage::SmoothWaist(Blend::Constant), false),
     ] {
         hooks.stage = stage;
+        hooks.root_depth.clear();
         let shaped = run(
             model,
             &prepared.bodies,
@@ -1391,7 +1429,8 @@ fn shape_knees(
                     .is_ok()
                     && finish_trajectory(model, prepared, state, options.ramp_s)
                         .is_ok_and(|(traj, _)| check_joint_limits(model, &traj).is_ok());
-                within.then_some(outcome)
+                let straight = !keeps_spells || spells(state).is_some_and(|s| s >= kept - 1e-9);
+                (within && straight).then_some(outcome)
             }
             Ok(_) | Err(_) => None,
         };

@@ -244,9 +244,9 @@ fn op3_and_talos_knees_stop_smoothly() {
     let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
     let o = &spec.options;
     assert_knee_physics(file, &op3, o.knee_accel_limit, o.knee_jerk_limit, &out);
-    // The reflected rotor inertia (J_m G^2 qdd) is below 5 % of OP3's energy (3.3 %
-    // with the smooth waist; 5.3 % with the knee limiter's passes, whose knees reach
-    // 148 rad/s^2).
+    // The reflected rotor inertia (J_m G^2 qdd) is below 5 % of OP3's energy (2.2 %
+    // with the smooth waist, whose knees reach 53 rad/s^2; 5.3 % with the knee
+    // limiter's passes, 148 rad/s^2).
     let share = rotor_energy_share(&op3, &out);
     eprintln!(
         "{file}: the rotor inertia is {:.1} % of the energy",
