@@ -122,10 +122,20 @@ pub fn rotor_energy_share(model: &Model, out: &PlanOutput) -> f64 {
     1.0 - rigid / nominal
 }
 
+/// hoap1 and the default request with `options`: its plan and the knee bounds.
 fn hoap1_plan(options: PlanOptions) -> (Model, PlanOutput, f64, f64) {
-    let model = crate::gait::robot::hoap1::model();
     let mut r = PlanRequest::default_request();
     r.options = Some(options);
+    hoap1_plan_of_request(r)
+}
+
+/// hoap1 and a request given as JSON (DESIGN 2): its plan and the knee bounds.
+fn hoap1_plan_of(request: serde_json::Value) -> (Model, PlanOutput, f64, f64) {
+    hoap1_plan_of_request(serde_json::from_value(request).unwrap())
+}
+
+fn hoap1_plan_of_request(r: PlanRequest) -> (Model, PlanOutput, f64, f64) {
+    let model = crate::gait::robot::hoap1::model();
     let spec = r.resolve(&model).unwrap();
     let (a, j) = (spec.options.knee_accel_limit, spec.options.knee_jerk_limit);
     let out = plan(&model, &spec, &mut |_| true).unwrap();
@@ -196,16 +206,6 @@ fn a_bad_jerk_limit_is_refused_naming_the_field() {
             "{bad}: {err:?}"
         );
     }
-}
-
-/// hoap1 and a request given as JSON (DESIGN 2): its plan and the knee bounds.
-fn hoap1_plan_of(request: serde_json::Value) -> (Model, PlanOutput, f64, f64) {
-    let model = crate::gait::robot::hoap1::model();
-    let r: PlanRequest = serde_json::from_value(request).unwrap();
-    let spec = r.resolve(&model).unwrap();
-    let (a, j) = (spec.options.knee_accel_limit, spec.options.knee_jerk_limit);
-    let out = plan(&model, &spec, &mut |_| true).unwrap();
-    (model, out, a, j)
 }
 
 /// Where the knee limiter's passes do not settle (the two legs' waist targets keep

@@ -232,14 +232,20 @@ pub use crate::gait::tuning::Envelope;
 /// `A = knee_accel_share x knee_accel_limit x 2 sqrt(c delta_m)` (hoap1 at 500
 /// rad/s^2: 0.32 m/s^2).
 pub fn opening_accel_limit(model: &Model, knee_accel_limit: f64) -> f64 {
-    let c = Side::BOTH
+    let c = near_straight_coefficient(model);
+    TUNING.knee_accel_share * knee_accel_limit * 2.0 * (c * TUNING.height_margin).sqrt()
+}
+
+/// The smaller of the two legs' c = L1 L2 / (2 (L1 + L2)), m: near full reach a leg
+/// with knee bend theta is c theta^2 shorter than L1 + L2.
+pub fn near_straight_coefficient(model: &Model) -> f64 {
+    Side::BOTH
         .iter()
         .map(|&side| {
             let leg = model.leg(side);
             leg.thigh * leg.shank / (2.0 * (leg.thigh + leg.shank))
         })
-        .fold(f64::INFINITY, f64::min);
-    TUNING.knee_accel_share * knee_accel_limit * 2.0 * (c * TUNING.height_margin).sqrt()
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The shorter leg's length L1 + L2, m: the scale of [`TUNING`]'s steps.
@@ -929,13 +935,7 @@ impl StraightLegHooks<'_> {
         blend: Blend,
     ) -> Result<(), PlanError> {
         let n = state.len();
-        let c = Side::BOTH
-            .iter()
-            .map(|&side| {
-                let leg = model.leg(side);
-                leg.thigh * leg.shank / (2.0 * (leg.thigh + leg.shank))
-            })
-            .fold(f64::INFINITY, f64::min);
+        let c = near_straight_coefficient(model);
         let share = TUNING.smooth_waist_bound_share;
         let bounds = SeriesBounds {
             accel: self.options.knee_accel_limit * c.sqrt() * share,
