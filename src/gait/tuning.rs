@@ -128,8 +128,9 @@ pub struct Tuning {
     /// The smooth waist's blend time tau, s: where the two legs' reaches cross at a
     /// rate v, the smooth minimum's width is about tau v, so the blend lasts about
     /// tau (`straight_leg::blend_width`). Default 0.03 (hoap1's default request: 2.1
-    /// spells a cycle; at 0.06 the knee torque RMS is 2 points worse and a 5e3 jerk
-    /// bound gives a ZMP error of 7.8 mm; a 4-step 1 s gait settles at neither).
+    /// spells a cycle; measured before `smooth_waist_envelope_s` existed, at 0.06 the
+    /// knee torque RMS was 2 points worse and a 5e3 jerk bound gave a ZMP error of 7.8
+    /// mm, and a 4-step 1 s gait settled at neither).
     pub smooth_waist_blend_s: f64,
     /// The smallest width of that blend, share of L. Default 1e-5 (2.2 um on hoap1,
     /// below the 25 um `height_margin`: at 1e-3 the blend alone bends a knee that the
@@ -143,15 +144,15 @@ pub struct Tuning {
     pub smooth_waist_envelope_s: f64,
     /// The smooth waist's last way: a blend of this width everywhere, share of L.
     /// Default 0.006 (1.4 mm on hoap1). It shapes hoap1's 4-step 1 s gait (knee jerk
-    /// 4.9e3 rad/s^3) at the cost of the straight spells (1.0 a cycle): where the
+    /// 4.0e3 rad/s^3) at the cost of the straight spells (1.0 a cycle): where the
     /// reaches stay close the knees stay bent by a few degrees. At 0.0015 that gait's
-    /// knees leave the 1e4 rad/s^3 bound.
+    /// knees left the 1e4 rad/s^3 bound (measured before `smooth_waist_envelope_s`).
     pub smooth_waist_softness: f64,
     /// The smooth waist's bounds on the square root of the search's depth below the
     /// reach, share of the knee bounds (times sqrt(c), see
     /// `straight_leg::StraightLegHooks::shape_waist`): the rest is left to the
-    /// smooth minimum. Default 0.5 (at 0.8 or 0.9 hoap1's knees reach 1.1e4 to 1.8e4
-    /// rad/s^3).
+    /// smooth minimum. Default 0.5 (hoap1 default request: knee jerk 4.8e3 rad/s^3; at
+    /// 0.7 and 1.0, 7.1e3 and 9.9e3, with the knee torque RMS unchanged).
     pub smooth_waist_bound_share: f64,
 }
 

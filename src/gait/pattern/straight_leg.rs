@@ -477,26 +477,32 @@ impl<'a> StraightLegHooks<'a> {
         }
     }
 
-    /// The highest waist z at sample `t` (waist x, y and attitude kept) that every
-    /// leg in `legs` reaches (Eq. 21), m; infinite when none is given.
-    fn reach_z(&self, inputs: &LoopInputs, t: usize, w: &Vector3<f64>, stance_only: bool) -> f64 {
-        let mut zmax = f64::INFINITY;
-        for side in Side::BOTH {
-            if stance_only && !inputs.support[t].is_stance(side) {
-                continue;
-            }
-            if let Some(z) = waist_z_for_knee_bend(
+    /// The highest waist z at sample `t` (waist x, y and attitude kept) that each
+    /// leg, `[left, right]`, reaches (Eq. 21), m; `None` for a leg whose ankle is
+    /// beyond its reach horizontally.
+    fn leg_reaches(&self, inputs: &LoopInputs, t: usize, w: &Vector3<f64>) -> [Option<f64>; 2] {
+        Side::BOTH.map(|side| {
+            waist_z_for_knee_bend(
                 self.model,
                 side,
                 [w.x, w.y],
                 &inputs.waist_rot[t],
                 &inputs.feet[t][side.index()],
                 0.0,
-            ) {
-                zmax = zmax.min(z);
-            }
-        }
-        zmax
+            )
+        })
+    }
+
+    /// The highest waist z at sample `t` (waist x, y and attitude kept) that every
+    /// leg reaches (Eq. 21), or every stance leg with `stance_only`, m; infinite when
+    /// none is given.
+    fn reach_z(&self, inputs: &LoopInputs, t: usize, w: &Vector3<f64>, stance_only: bool) -> f64 {
+        let reaches = self.leg_reaches(inputs, t, w);
+        Side::BOTH
+            .iter()
+            .filter(|&&side| !stance_only || inputs.support[t].is_stance(side))
+            .filter_map(|&side| reaches[side.index()])
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// The modified step 4's raw field at every sample (DESIGN 1.4), made to converge:
@@ -945,17 +951,7 @@ impl StraightLegHooks<'_> {
         let mut caps = Vec::with_capacity(n);
         let mut root = Vec::with_capacity(n);
         for t in 0..n {
-            let w = state.waist[t].translation.vector;
-            let cap = Side::BOTH.map(|side| {
-                waist_z_for_knee_bend(
-                    model,
-                    side,
-                    [w.x, w.y],
-                    &inputs.waist_rot[t],
-                    &inputs.feet[t][side.index()],
-                    0.0,
-                )
-            });
+            let cap = self.leg_reaches(inputs, t, &state.waist[t].translation.vector);
             let lowest = cap[0]
                 .unwrap_or(f64::INFINITY)
                 .min(cap[1].unwrap_or(f64::INFINITY));
@@ -1042,12 +1038,13 @@ impl StraightLegHooks<'_> {
 }
 
 impl LoopHooks for StraightLegHooks<'_> {
-    /// The knee limits (DESIGN 1.4): passes of
-    /// [`StraightLegHooks::knee_waist_targets`] (3 in the search stage,
-    /// `TUNING.knee_limiter_passes` in knee shaping): where a limited knee asks for
+    /// The knee limits (DESIGN 1.4). In the search stage and the knee limiter's,
+    /// passes of [`StraightLegHooks::knee_waist_targets`] (3 in the search,
+    /// `TUNING.knee_limiter_passes` in the limiter): where a limited knee asks for
     /// another waist height the waist takes it and the legs are solved again (a moved
     /// waist bends the other knee too, hence the passes); the COG of that posture
-    /// becomes the target's height.
+    /// becomes the target's height. In the smooth waist's stage, one
+    /// [`StraightLegHooks::shape_waist`].
     fn after_kinematics(
         &mut self,
         model: &Model,
@@ -1055,13 +1052,13 @@ impl LoopHooks for StraightLegHooks<'_> {
         state: &mut LoopState,
     ) -> Result<bool, PlanError> {
         let n = state.len();
-        if let HookStage::SmoothWaist(blend) = self.stage {
-            self.shape_waist(model, inputs, state, blend)?;
-            return Ok(false);
-        }
         let passes = match self.stage {
             HookStage::Search => 3,
-            HookStage::KneeLimiter | HookStage::SmoothWaist(_) => TUNING.knee_limiter_passes,
+            HookStage::KneeLimiter => TUNING.knee_limiter_passes,
+            HookStage::SmoothWaist(blend) => {
+                self.shape_waist(model, inputs, state, blend)?;
+                return Ok(false);
+            }
         };
         let mut changed = vec![false; n];
         for _pass in 0..passes {
@@ -1397,15 +1394,12 @@ fn shape_knees(
 ) -> Result<Option<LoopOutcome>, PlanError> {
     let searched = state.clone();
     hooks.searched_z = state.waist.iter().map(|w| w.translation.vector.z).collect();
-    // Straight spells per cycle of a state's plan (None where it cannot be finished).
     let steps = prepared.timeline.footprints.len() - 2;
-    let spells = |state: &LoopState| {
-        finish_trajectory(model, prepared, state, options.ramp_s)
-            .ok()
-            .map(|(traj, _)| knee_straight_stats(model, &traj, steps).1)
-    };
+    let spells = |traj: &Trajectory| knee_straight_stats(model, traj, steps).1;
     // The spells a way must keep (all but the last way): the search's, up to 2.
-    let kept = spells(state).unwrap_or(0.0).min(2.0);
+    let kept = finish_trajectory(model, prepared, state, options.ramp_s)
+        .map_or(0.0, |(traj, _)| spells(&traj))
+        .min(2.0);
     for (stage, keeps_spells) in [
         (HookStage::SmoothWaist(Blend::Following), true),
         (HookStage::KneeLimiter, true),
@@ -1427,10 +1421,13 @@ fn shape_knees(
             Ok(outcome) if outcome.converged => {
                 let within = check_knee_bounds(model, options, prepared.inputs.dt, &state.q_leg)
                     .is_ok()
-                    && finish_trajectory(model, prepared, state, options.ramp_s)
-                        .is_ok_and(|(traj, _)| check_joint_limits(model, &traj).is_ok());
-                let straight = !keeps_spells || spells(state).is_some_and(|s| s >= kept - 1e-9);
-                (within && straight).then_some(outcome)
+                    && finish_trajectory(model, prepared, state, options.ramp_s).is_ok_and(
+                        |(traj, _)| {
+                            check_joint_limits(model, &traj).is_ok()
+                                && (!keeps_spells || spells(&traj) >= kept - 1e-9)
+                        },
+                    );
+                within.then_some(outcome)
             }
             Ok(_) | Err(_) => None,
         };

@@ -196,7 +196,8 @@ fn rolled_stance_hip_torque_falls_as_the_roll_and_masses_predict() {
 #[test]
 fn rolled_plan_keeps_feet_zmp_and_limits() {
     let m = hoap1::model();
-    let out = plan(&m, &spec_with(&m, unload));
+    let spec = spec_with(&m, unload);
+    let out = plan(&m, &spec);
     let mx = &out.metrics;
     assert!(mx.waist_roll_max_deg > 5.0, "{}", mx.waist_roll_max_deg);
     let base = out.baseline.as_ref().unwrap();
@@ -238,7 +239,7 @@ fn rolled_plan_keeps_feet_zmp_and_limits() {
     }
     assert!(mx.knee_straight_spells_per_cycle.unwrap() >= 2.0);
     // The knees are shaped (DESIGN 1.4): within their acceleration and jerk bounds.
-    let o = &spec_with(&m, unload).options;
+    let o = &spec.options;
     crate::gait::pattern::knee_physics_tests::assert_knee_physics(
         "unload_hip",
         &m,
