@@ -208,6 +208,12 @@ pub trait LoopHooks {
     ) -> Result<(), PlanError> {
         Ok(())
     }
+    /// Whether the hooks' own search is at rest after this iteration's step 4 (the
+    /// index search's stationarity, DESIGN 1.4): the loop converges only where it is,
+    /// as well as within its tolerance.
+    fn settled(&self) -> bool {
+        true
+    }
     /// Means of the knee indexes for the iteration record (KSI, KTI).
     fn index_means(
         &mut self,
@@ -819,7 +825,7 @@ pub fn run(
             return Err(PlanError::Cancelled);
         }
         // Step 5.
-        if correction_sum < cfg.tolerance && waist_z_ok {
+        if correction_sum < cfg.tolerance && waist_z_ok && hooks.settled() {
             below += 1;
         } else {
             below = 0;
@@ -949,5 +955,59 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A hook that is not at rest keeps the loop from converging: with `settled`
+    /// false until iteration `k`, the loop runs at least `CONVERGED_RUN` iterations
+    /// past `k`, where without the hook it converged sooner.
+    #[test]
+    fn the_loop_converges_only_where_the_hooks_are_settled() {
+        use crate::gait::output::Stage;
+        use crate::gait::pattern::constant_height::{constant_height_config, prepare, sway_state};
+        struct RestlessUntil(u32, std::cell::Cell<u32>);
+        impl LoopHooks for RestlessUntil {
+            fn adjust_correction(
+                &mut self,
+                _model: &Model,
+                _inputs: &LoopInputs,
+                state: &mut LoopState,
+            ) -> Result<(), PlanError> {
+                self.1.set(state.iteration);
+                Ok(())
+            }
+            fn settled(&self) -> bool {
+                self.1.get() >= self.0
+            }
+        }
+        let m = crate::gait::robot::hoap1::model();
+        let spec = crate::request::PlanRequest::default_request()
+            .resolve(&m)
+            .unwrap();
+        let prepared = prepare(&m, &spec).unwrap();
+        let cfg = constant_height_config(&spec, Stage::Baseline);
+        let run_with = |hooks: &mut dyn LoopHooks| {
+            let mut state = sway_state(&prepared, spec.options.com_height);
+            run(
+                &m,
+                &prepared.bodies,
+                &prepared.inputs,
+                &mut state,
+                &cfg,
+                hooks,
+                &mut |_| true,
+            )
+            .unwrap()
+        };
+        let free = run_with(&mut NoHooks);
+        assert!(free.converged);
+        let k = free.iterations + 5;
+        let held = run_with(&mut RestlessUntil(k, std::cell::Cell::new(0)));
+        assert!(held.converged, "{:?}", held.stop_reason);
+        assert_eq!(
+            held.iterations,
+            k + CONVERGED_RUN - 1,
+            "free: {}",
+            free.iterations
+        );
     }
 }

@@ -82,6 +82,11 @@ fn synthetic_bowl(waist: &Isometry3<f64>, _stance_reach: f64) -> f64 {
 /// search converge. Counting only the reach cap as capped settles this test within
 /// 0.76 mm in 10 iterations, but then the default request's search ends
 /// non-stationary and `zmp_error_threshold: 0.001` falls back to the reach ladder.
+/// (Session 9: with that counting and the loop converging only where the search is at
+/// rest, the default plan's search is stationary but its knee shaping then leaves a
+/// 3.8 mm ZMP error max and the plan costs 1.5 times as long; releasing a held sample
+/// where the index is lower one step below makes this search cycle between the
+/// closing's raise and the release for 40 iterations.)
 #[test]
 #[ignore = "the search holds envelope-touched samples at the cap (issue 14, open)"]
 fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
@@ -124,9 +129,11 @@ fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
 /// -Delta H acts: with a lower ZMP error threshold the search lowers the waist where the
 /// knee is straight (the search's plans, before knee shaping, which may shape the two
 /// requests' waists in different ways), and the ZMP error max of the plan falls
-/// (shaped or not). (0.001 m, not the issue's 0.0005: at
-/// 0.0007 m and below the search does not converge within the close-envelope budget on
-/// this request and the reach ladder makes the plan, which `index_plan` rejects.)
+/// (shaped or not). (0.001 m, not the issue's 0.0005: at 0.0005 m the search is not
+/// stationary after 100 iterations on this request, -Delta H still wanting to act at
+/// 15 to 100 samples whose ZMP error the x/y loop leaves between 0.5 mm and its floor
+/// near the contact changes, so the reach ladder makes the plan, which `index_plan`
+/// rejects. At 0.001 m the search is stationary after 41 iterations.)
 #[test]
 fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
     let searched = |f: fn(&mut PlanOptions)| {

@@ -40,9 +40,10 @@
 //!   opening's curvature bound upwards too (a closing), so no one-sample dent puts a
 //!   z'' spike into the multi-body ZMP (Eq. 7's g + z''). A held sample stays held
 //!   and the lowering only deepens, so the search cannot cycle; it is stationary
-//!   when no probe moves and -Delta H acts nowhere. hoap1 default request: 21
-//!   iterations. Where its loop does not converge within
-//!   `close_envelope_max_iterations`, the reach ladder makes the plan and
+//!   when no probe moves and -Delta H acts nowhere, and the loop converges only
+//!   where it is (`LoopHooks::settled`), so a converged search is a stationary one.
+//!   hoap1 default request: 21 iterations. Where its loop does not converge within
+//!   `options.max_iterations`, the reach ladder makes the plan and
 //!   `metrics.height_search` says `reach:<envelope>`.
 //! - `reach`: the target is the envelope itself, the first of `TUNING.envelopes`
 //!   whose loop converges (hoap1 default request: the opening, 16 iterations).
@@ -1181,6 +1182,15 @@ impl LoopHooks for StraightLegHooks<'_> {
         Ok(())
     }
 
+    /// In the search stage of `index`, the search's stationarity at this iteration:
+    /// the loop converges only where the search is at rest (DESIGN 1.4).
+    fn settled(&self) -> bool {
+        match (&self.search, self.stage) {
+            (Some(search), HookStage::Search) => search.report.stationary,
+            _ => true,
+        }
+    }
+
     fn index_means(
         &mut self,
         _model: &Model,
@@ -1308,10 +1318,13 @@ pub fn plan_straight_leg_with(
     let envelopes = TUNING.envelopes;
     let close = cfg.max_iterations.min(TUNING.close_envelope_max_iterations);
     let mut result = None;
-    // `index`: the search with the opening of the reach cap above it; where it fails,
-    // does not converge or leaves a joint outside its limits, the reach ladder.
+    // `index`: the search with the opening of the reach cap above it, with the
+    // request's whole iteration budget (its loop converges only where the search is
+    // stationary, and -Delta H may take more than the close envelopes' budget: hoap1's
+    // default request at `zmp_error_threshold: 0.001` takes 41); where it fails, does
+    // not converge or leaves a joint outside its limits, the reach ladder.
     if spec.options.height_search == Some(HeightSearch::Index) {
-        match attempt(envelopes[0], true, close) {
+        match attempt(envelopes[0], true, cfg.max_iterations) {
             Ok(done) if done.2.converged => result = Some((done, "index".to_string())),
             Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
             // (a failed or unconverged search: the reach ladder below)
@@ -1890,7 +1903,7 @@ mod tests {
     }
 
     /// `index` on the default request: either the search converges within the
-    /// close-envelope budget and its last iteration is stationary, or the plan is the
+    /// request's iteration budget and its last iteration is stationary, or the plan is the
     /// reach ladder's and says so (never `index`), with the failed search's
     /// iterations counted in `iterations_run`.
     #[test]
@@ -1909,7 +1922,7 @@ mod tests {
                 assert!(other.starts_with("reach:"), "{other}");
                 // the search's reports belong to the failed attempt, not to this plan
                 assert_eq!(mt.height_stationary, None);
-                let budget = TUNING.close_envelope_max_iterations;
+                let budget = spec.options.max_iterations;
                 assert!(
                     mt.iterations_run > budget + 1 + mt.iterations,
                     "{} run, {} in the plan",

@@ -139,7 +139,7 @@ fn talos_walks_straight_legged_on_less_energy_than_its_baseline() {
 /// A plan of the default `height_search: index` says what made it: `index` with the
 /// search's stationarity, or a fallback `reach:<envelope>` without it (TALOS on its
 /// default gait today: the search's -Delta H keeps re-exciting the x/y loop and it
-/// does not settle within the close-envelope budget, so the running minimum at h = 2
+/// does not settle within the request's iteration budget, so the running minimum at h = 2
 /// makes the plan).
 fn assert_reports_its_height_search(file: &str, out: &PlanOutput) {
     let m = &out.metrics;
