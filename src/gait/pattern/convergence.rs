@@ -958,13 +958,15 @@ mod tests {
     }
 
     /// A hook that is not at rest keeps the loop from converging: with `settled`
-    /// false until iteration `k`, the loop runs at least `CONVERGED_RUN` iterations
-    /// past `k`, where without the hook it converged sooner.
+    /// false before iteration `k`, the loop converges after `CONVERGED_RUN` settled
+    /// iterations (at iteration k + CONVERGED_RUN - 1), where without the hook it
+    /// converged sooner.
     #[test]
     fn the_loop_converges_only_where_the_hooks_are_settled() {
         use crate::gait::output::Stage;
         use crate::gait::pattern::constant_height::{constant_height_config, prepare, sway_state};
-        struct RestlessUntil(u32, std::cell::Cell<u32>);
+        /// (k, the iteration that step 4 last ran in)
+        struct RestlessUntil(u32, u32);
         impl LoopHooks for RestlessUntil {
             fn adjust_correction(
                 &mut self,
@@ -972,11 +974,11 @@ mod tests {
                 _inputs: &LoopInputs,
                 state: &mut LoopState,
             ) -> Result<(), PlanError> {
-                self.1.set(state.iteration);
+                self.1 = state.iteration;
                 Ok(())
             }
             fn settled(&self) -> bool {
-                self.1.get() >= self.0
+                self.1 >= self.0
             }
         }
         let m = crate::gait::robot::hoap1::model();
@@ -1001,7 +1003,7 @@ mod tests {
         let free = run_with(&mut NoHooks);
         assert!(free.converged);
         let k = free.iterations + 5;
-        let held = run_with(&mut RestlessUntil(k, std::cell::Cell::new(0)));
+        let held = run_with(&mut RestlessUntil(k, 0));
         assert!(held.converged, "{:?}", held.stop_reason);
         assert_eq!(
             held.iterations,
