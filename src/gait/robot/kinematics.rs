@@ -11,7 +11,7 @@
 
 use super::model::{JointKind, LegChain, LegIkSolution, Model, Side};
 use crate::gait::output::PlanError;
-use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
 
 /// World position of the leg's hip joint centre.
 pub fn hip_position(leg: &LegChain, waist: &Isometry3<f64>) -> Vector3<f64> {
@@ -30,11 +30,17 @@ pub fn knee_bend(l1: f64, l2: f64, l: f64) -> (f64, bool) {
 /// Analytic 6-DOF leg IK for a leg with `analytic_ik == true`.
 ///
 /// With r the hip centre in the ankle frame and l = |r|: knee bend q4 by Eq. 20/21;
-/// ankle roll q6 = atan2(r_y, r_z); ankle pitch q5 = beta - q4 - atan2(r_x, r_yz) with
-/// beta = atan2(L2 sin q4, L1 + L2 cos q4) the angle of the hip-ankle line against the
-/// thigh; then the hip rotation Rz(q1) Rx(q2) Ry(q3) = R_waist^T R_ankle Rx(-q6)
-/// Ry(-(q4 + q5)) gives q1 = atan2(-M01, M11), q2 = atan2(M21, cos q2), q3 =
-/// atan2(-M20, M22).
+/// ankle roll q6 = atan2(r_y, r_z); ankle pitch q5 = beta - q4 - gamma with beta =
+/// atan2(L2 sin q4, L1 + L2 cos q4) the angle of the hip-ankle line against the thigh
+/// and gamma = atan2(r_x, r_yz); then the hip rotation Rz(q1) Rx(q2) Ry(q3) = M =
+/// R_waist^T R_ankle Rx(-q6) Ry(-(q4 + q5)) gives q1 = atan2(-M01, M11), q2 =
+/// atan2(M21, cos q2) with cos q2 = hypot(M01, M11), q3 = atan2(-M20, M22).
+///
+/// The planner's hot loops call this for every posture, so the sines and cosines of
+/// q4, q6 and q4 + q5 = beta - gamma come from the vectors whose angles they are, not
+/// from a sincos of the angle, and only the five entries of M that the angles need
+/// are formed (the same solution as the rotation product to rounding; a unit test
+/// compares the two).
 pub fn leg_ik(
     model: &Model,
     side: Side,
@@ -42,27 +48,55 @@ pub fn leg_ik(
     ankle: &Isometry3<f64>,
 ) -> LegIkSolution {
     let leg = model.leg(side);
+    let (l1, l2) = (leg.thigh, leg.shank);
     let hip = hip_position(leg, waist);
     let r = ankle
         .rotation
         .inverse_transform_vector(&(hip - ankle.translation.vector));
     let l = r.norm();
-    let (q4, knee_straight) = knee_bend(leg.thigh, leg.shank, l);
-    let (s4, c4) = q4.sin_cos();
-    let beta = (leg.shank * s4).atan2(leg.thigh + leg.shank * c4);
+    let (q4, knee_straight) = knee_bend(l1, l2, l);
+    // cos q4 = -c and sin q4 = sqrt((1 - c)(1 + c)) for the clamped cosine c of Eq. 20
+    // (the product form keeps its precision near the straight knee, c -> -1).
+    let c = ((l1 * l1 + l2 * l2 - l * l) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+    let (s4, c4) = (((1.0 - c) * (1.0 + c)).sqrt(), -c);
+    let (bx, by) = (l1 + l2 * c4, l2 * s4);
+    let beta = by.atan2(bx);
     let q6 = r.y.atan2(r.z);
-    let ryz = r.z.signum() * r.y.hypot(r.z);
-    let q5 = beta - q4 - r.x.atan2(ryz);
-    let rw = waist.rotation.to_rotation_matrix();
-    let ra = ankle.rotation.to_rotation_matrix();
-    let m: Matrix3<f64> = rw.matrix().transpose()
-        * ra.matrix()
-        * Rotation3::from_axis_angle(&Vector3::x_axis(), -q6).matrix()
-        * Rotation3::from_axis_angle(&Vector3::y_axis(), -(q4 + q5)).matrix();
-    let q1 = (-m[(0, 1)]).atan2(m[(1, 1)]);
-    let (s1, c1) = q1.sin_cos();
-    let q2 = m[(2, 1)].atan2(-m[(0, 1)] * s1 + m[(1, 1)] * c1);
-    let q3 = (-m[(2, 0)]).atan2(m[(2, 2)]);
+    let h = (r.y * r.y + r.z * r.z).sqrt();
+    let ryz = r.z.signum() * h;
+    let gamma = r.x.atan2(ryz);
+    let q5 = beta - q4 - gamma;
+    // Rx(-q6): cos q6 = r_z / h, sin q6 = r_y / h.
+    let (cx, sx) = if h > 0.0 {
+        (r.z / h, -r.y / h)
+    } else {
+        (1.0, 0.0)
+    };
+    // Ry(gamma - beta) from the unit vectors of beta and gamma.
+    let (cy, sy) = {
+        let nb = (bx * bx + by * by).sqrt();
+        let ng = (r.x * r.x + ryz * ryz).sqrt();
+        if nb > 0.0 && ng > 0.0 {
+            let (cb, sb) = (bx / nb, by / nb);
+            let (cg, sg) = (ryz / ng, r.x / ng);
+            (cb * cg + sb * sg, cb * sg - sb * cg)
+        } else {
+            let (s, c) = (gamma - beta).sin_cos();
+            (c, s)
+        }
+    };
+    // P = R_waist^T R_ankle; Q = P Rx(-q6); M = Q Ry(gamma - beta), of which only
+    // column 1 (= Q's) and M20, M22 are needed.
+    let p = (waist.rotation.inverse() * ankle.rotation).to_rotation_matrix();
+    let p = p.matrix();
+    let q_col1 = |i: usize| p[(i, 1)] * cx + p[(i, 2)] * sx;
+    let (m01, m11, m21) = (q_col1(0), q_col1(1), q_col1(2));
+    let q22 = p[(2, 2)] * cx - p[(2, 1)] * sx;
+    let m20 = p[(2, 0)] * cy - q22 * sy;
+    let m22 = p[(2, 0)] * sy + q22 * cy;
+    let q1 = (-m01).atan2(m11);
+    let q2 = m21.atan2((m01 * m01 + m11 * m11).sqrt());
+    let q3 = (-m20).atan2(m22);
     let canonical = [q1, q2, q3, q4, q5, q6];
     let mut q = [0.0; 6];
     for k in 0..6 {
@@ -172,8 +206,76 @@ pub struct BodySet {
     pub axis: [[nalgebra::Unit<Vector3<f64>>; 6]; 2],
     /// Carrier frame of the foot link (the ankle frame) relative to leg body 5.
     pub foot_in_carrier: [Isometry3<f64>; 2],
+    /// Per leg and joint k: the structure [`Self::leg_poses`] exploits.
+    steps: [[JointStep; 6]; 2],
     /// Sum of the body masses, kg.
     mass_total: f64,
+}
+
+/// The structure of one joint's step `frame * pre * Rot(axis, q)` of a leg chain that
+/// lets [`BodySet::leg_poses`] skip products with exact zeros and ones: most models
+/// have joint frames that are pure translations of their parents and joint axes along
+/// a frame axis (hoap1 everywhere). Skipping those terms gives bit-for-bit the
+/// general product, whose every other term is `x * 0` or `x * 1`.
+#[derive(Clone, Copy, Debug)]
+struct JointStep {
+    /// `pre`'s rotation is exactly the identity.
+    pre_is_translation: bool,
+    /// The one nonzero component of the axis (0 = x, 1 = y, 2 = z), if only one is.
+    principal_axis: Option<usize>,
+}
+
+impl JointStep {
+    fn of(pre: &Isometry3<f64>, axis: &Vector3<f64>) -> Self {
+        let nonzero: Vec<usize> = (0..3).filter(|&i| axis[i] != 0.0).collect();
+        JointStep {
+            pre_is_translation: pre.rotation.coords == nalgebra::Vector4::new(0.0, 0.0, 0.0, 1.0),
+            principal_axis: (nonzero.len() == 1).then(|| nonzero[0]),
+        }
+    }
+}
+
+/// `a * Rot(axis, q)` for a unit `axis` along frame axis `i`, where `h` is the
+/// quaternion of that rotation: nalgebra's quaternion product with the terms that
+/// multiply `h`'s zero components left out (they add exact zeros), in the same order.
+#[inline]
+fn mul_principal(
+    a: &UnitQuaternion<f64>,
+    h: &UnitQuaternion<f64>,
+    i: usize,
+) -> UnitQuaternion<f64> {
+    let (s0, s1, s2, s3) = (a.i, a.j, a.k, a.w);
+    let c = h.w;
+    let q = match i {
+        0 => {
+            let v = h.i;
+            nalgebra::Quaternion::new(
+                s3 * c - s0 * v,
+                s3 * v + s0 * c,
+                s1 * c + s2 * v,
+                s2 * c - s1 * v,
+            )
+        }
+        1 => {
+            let v = h.j;
+            nalgebra::Quaternion::new(
+                s3 * c - s1 * v,
+                s0 * c - s2 * v,
+                s3 * v + s1 * c,
+                s0 * v + s2 * c,
+            )
+        }
+        _ => {
+            let v = h.k;
+            nalgebra::Quaternion::new(
+                s3 * c - s2 * v,
+                s0 * c + s1 * v,
+                s1 * c - s0 * v,
+                s3 * v + s2 * c,
+            )
+        }
+    };
+    UnitQuaternion::new_unchecked(q)
 }
 
 /// Number of bodies in a [`BodySet`].
@@ -272,12 +374,16 @@ impl BodySet {
             let last = model.joints[leg.joints[5]].child;
             foot_in_carrier[s] = data.link_pose[last].inverse() * data.link_pose[leg.foot_link];
         }
+        let steps = std::array::from_fn(|s| {
+            std::array::from_fn(|k| JointStep::of(&pre[s][k], &axis[s][k].into_inner()))
+        });
         Ok(BodySet {
             mass_total: bodies.iter().map(|b| b.mass).sum(),
             bodies,
             pre,
             axis,
             foot_in_carrier,
+            steps,
         })
     }
 
@@ -294,8 +400,26 @@ impl BodySet {
         let s = side.index();
         let mut frame = *waist;
         for k in 0..6 {
-            frame =
-                frame * self.pre[s][k] * UnitQuaternion::from_axis_angle(&self.axis[s][k], q[k]);
+            let step = self.steps[s][k];
+            let pre = &self.pre[s][k];
+            let joint = UnitQuaternion::from_axis_angle(&self.axis[s][k], q[k]);
+            let moved = if step.pre_is_translation {
+                Isometry3::from_parts(
+                    (frame.translation.vector
+                        + frame.rotation.transform_vector(&pre.translation.vector))
+                    .into(),
+                    frame.rotation,
+                )
+            } else {
+                frame * pre
+            };
+            frame = match step.principal_axis {
+                Some(i) => Isometry3::from_parts(
+                    moved.translation,
+                    mul_principal(&moved.rotation, &joint, i),
+                ),
+                None => moved * joint,
+            };
             out[k] = frame;
         }
     }
@@ -311,12 +435,111 @@ mod tests {
     use super::*;
     use crate::gait::robot::hoap1;
     use crate::gait::robot::model::{Data, center_of_gravity, forward_kinematics, rpy};
-    use nalgebra::Translation3;
+    use nalgebra::{Rotation3, Translation3};
+
+    /// The analytic IK as the rotation product it solves (the form [`leg_ik`] had
+    /// before it took its sines from vectors): the reference of its unit test.
+    ///
+    /// With r the hip centre in the ankle frame and l = |r|: knee bend q4 by Eq. 20/21;
+    /// ankle roll q6 = atan2(r_y, r_z); ankle pitch q5 = beta - q4 - atan2(r_x, r_yz) with
+    /// beta = atan2(L2 sin q4, L1 + L2 cos q4) the angle of the hip-ankle line against the
+    /// thigh; then the hip rotation Rz(q1) Rx(q2) Ry(q3) = R_waist^T R_ankle Rx(-q6)
+    /// Ry(-(q4 + q5)) gives q1 = atan2(-M01, M11), q2 = atan2(M21, cos q2), q3 =
+    /// atan2(-M20, M22).
+    fn leg_ik_by_rotations(
+        model: &Model,
+        side: Side,
+        waist: &Isometry3<f64>,
+        ankle: &Isometry3<f64>,
+    ) -> LegIkSolution {
+        let leg = model.leg(side);
+        let hip = hip_position(leg, waist);
+        let r = ankle
+            .rotation
+            .inverse_transform_vector(&(hip - ankle.translation.vector));
+        let l = r.norm();
+        let (q4, knee_straight) = knee_bend(leg.thigh, leg.shank, l);
+        let (s4, c4) = q4.sin_cos();
+        let beta = (leg.shank * s4).atan2(leg.thigh + leg.shank * c4);
+        let q6 = r.y.atan2(r.z);
+        let ryz = r.z.signum() * r.y.hypot(r.z);
+        let q5 = beta - q4 - r.x.atan2(ryz);
+        let rw = waist.rotation.to_rotation_matrix();
+        let ra = ankle.rotation.to_rotation_matrix();
+        let m: Matrix3<f64> = rw.matrix().transpose()
+            * ra.matrix()
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), -q6).matrix()
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), -(q4 + q5)).matrix();
+        let q1 = (-m[(0, 1)]).atan2(m[(1, 1)]);
+        let (s1, c1) = q1.sin_cos();
+        let q2 = m[(2, 1)].atan2(-m[(0, 1)] * s1 + m[(1, 1)] * c1);
+        let q3 = (-m[(2, 0)]).atan2(m[(2, 2)]);
+        let canonical = [q1, q2, q3, q4, q5, q6];
+        let mut q = [0.0; 6];
+        for k in 0..6 {
+            q[k] = leg.axis_sign[k] * canonical[k];
+        }
+        LegIkSolution {
+            q,
+            knee_straight,
+            hip_ankle_distance: l,
+        }
+    }
 
     fn apply(model: &Model, q: &mut [f64], side: Side, sol: &LegIkSolution) {
         for k in 0..6 {
             q[model.leg(side).q_indices[k]] = sol.q[k];
         }
+    }
+
+    /// The vector-sine IK solves the same rotation product: over waists that pitch,
+    /// roll and turn and feet across the workspace, knees from folded to beyond reach
+    /// (Eq. 21), every joint within 1e-12 rad of [`leg_ik_by_rotations`].
+    #[test]
+    fn leg_ik_agrees_with_the_rotation_product() {
+        let m = hoap1::model();
+        let l = m.leg(Side::Left).length();
+        let mut worst = 0.0f64;
+        let mut straight = 0;
+        for i in 0..20_000 {
+            let t = i as f64;
+            let waist = Isometry3::from_parts(
+                Translation3::new(
+                    0.05 * (0.37 * t).sin(),
+                    0.03 * (0.91 * t).cos(),
+                    0.7 * l + 0.6 * l * (0.13 * t).sin().abs(),
+                ),
+                rpy(
+                    0.2 * (0.7 * t).sin(),
+                    0.3 * (0.29 * t).cos(),
+                    0.8 * (0.11 * t).sin(),
+                ),
+            );
+            for side in Side::BOTH {
+                let y = if side == Side::Left { 0.04 } else { -0.04 };
+                let ankle = ankle_pose(
+                    &m,
+                    [0.15 * l * (0.53 * t).cos(), y],
+                    0.2 * l * (0.17 * t).sin().abs(),
+                    0.5 * (0.41 * t).cos(),
+                );
+                let a = leg_ik(&m, side, &waist, &ankle);
+                let b = leg_ik_by_rotations(&m, side, &waist, &ankle);
+                assert_eq!(a.knee_straight, b.knee_straight);
+                straight += usize::from(a.knee_straight);
+                for k in 0..6 {
+                    worst = worst.max((a.q[k] - b.q[k]).abs());
+                }
+            }
+        }
+        eprintln!(
+            "{straight} straight knees of 40000 solves; largest joint difference {worst:e} rad"
+        );
+        assert!(
+            straight > 100,
+            "the cases must include straight knees, got {straight}"
+        );
+        assert!(worst < 1e-12, "largest joint difference {worst:e} rad");
     }
 
     #[test]
