@@ -97,13 +97,14 @@ pub fn leg_ik(
     let q1 = (-m01).atan2(m11);
     let q2 = m21.atan2((m01 * m01 + m11 * m11).sqrt());
     let q3 = (-m20).atan2(m22);
-    let canonical = [q1, q2, q3, q4, q5, q6];
-    let mut q = [0.0; 6];
-    for k in 0..6 {
-        q[k] = leg.axis_sign[k] * canonical[k];
-    }
+    leg_solution(leg, [q1, q2, q3, q4, q5, q6], knee_straight, l)
+}
+
+/// The model joint values of canonical leg angles (the axis signs of [`LegChain`]
+/// folded in), with the knee's Eq. 21 clamp and the hip-ankle distance l, m.
+fn leg_solution(leg: &LegChain, canonical: [f64; 6], knee_straight: bool, l: f64) -> LegIkSolution {
     LegIkSolution {
-        q,
+        q: std::array::from_fn(|k| leg.axis_sign[k] * canonical[k]),
         knee_straight,
         hip_ankle_distance: l,
     }
@@ -474,16 +475,7 @@ mod tests {
         let (s1, c1) = q1.sin_cos();
         let q2 = m[(2, 1)].atan2(-m[(0, 1)] * s1 + m[(1, 1)] * c1);
         let q3 = (-m[(2, 0)]).atan2(m[(2, 2)]);
-        let canonical = [q1, q2, q3, q4, q5, q6];
-        let mut q = [0.0; 6];
-        for k in 0..6 {
-            q[k] = leg.axis_sign[k] * canonical[k];
-        }
-        LegIkSolution {
-            q,
-            knee_straight,
-            hip_ankle_distance: l,
-        }
+        leg_solution(leg, [q1, q2, q3, q4, q5, q6], knee_straight, l)
     }
 
     fn apply(model: &Model, q: &mut [f64], side: Side, sol: &LegIkSolution) {
