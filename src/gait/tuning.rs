@@ -154,6 +154,17 @@ pub struct Tuning {
     /// smooth minimum. Default 0.5 (hoap1 default request: knee jerk 4.8e3 rad/s^3; at
     /// 0.7 and 1.0, 7.1e3 and 9.9e3, with the knee torque RMS unchanged).
     pub smooth_waist_bound_share: f64,
+    /// The share u* of a swing (of its single support) within which its foot rises by
+    /// the trailing leg's reach deficit delta (`footsteps::lift_share`: the lift share
+    /// is a = u* / smoothstep5^-1(delta / h), at most 0.5), dimensionless. Default 0.16,
+    /// fitted on hoap1's default request, whose middle steps have delta / h = 0.32, so
+    /// a = 0.40 (its first and last steps keep the one-bump profile): knee torque RMS
+    /// 61.1 % below the baseline's (57.9 % with the bump on every swing), ZMP error max
+    /// 1.24 mm, 2.1 spells a cycle. At 0.14 (a = 0.35) 62.1 %, but KTI and KSI plans
+    /// then differ by 2.7 um only; at 0.2 (a = 0.5 with the quintic ramps) 58.9 %. OP3's
+    /// scaled gait gets a = 0.39; TALOS's default gait and OP3's 0.03 m steps keep the
+    /// bump (delta / h about 0.1), so their plans are unchanged.
+    pub lift_deficit_share: f64,
 }
 
 /// The defaults, fitted on hoap1 (see each field of [`Tuning`]).
@@ -190,6 +201,7 @@ pub const TUNING: Tuning = Tuning {
     smooth_waist_envelope_s: 0.02,
     smooth_waist_softness: 0.006,
     smooth_waist_bound_share: 0.5,
+    lift_deficit_share: 0.16,
 };
 
 impl Default for Tuning {

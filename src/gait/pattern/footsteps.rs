@@ -54,6 +54,9 @@ pub struct Phase {
     pub on: [usize; 2],
     /// In single support: the footprint the swing foot lands on.
     pub swing_to: Option<usize>,
+    /// In single support: the swing's lift share a of [`lift_profile`] (from
+    /// [`lift_share`]); 0.5 otherwise.
+    pub lift_share: f64,
 }
 
 /// A piece of the ZMP reference: per axis `p0 + p1 tau + p2 tau^2` in local time
@@ -104,13 +107,59 @@ pub fn smoothstep5(u: f64) -> f64 {
     u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
 }
 
-/// Lift profile 64 u^3 (1 - u)^3: 0 at both ends with zero velocity and acceleration,
-/// peak 1 at u = 1/2.
+/// Lift profile of a swing, u in [0, 1] its share of the single support, share a in
+/// (0, 0.5] (see [`lift_share`]); 0 at both ends with zero velocity and acceleration,
+/// peak 1. At a >= 0.5: 64 u^3 (1 - u)^3 (one bump, peak at u = 1/2). Below:
+/// min(smoothstep5(u / a), smoothstep5((1 - u) / a)), a quintic rise over the first
+/// share a of the swing, a plateau at 1, a quintic fall over the last share a (the
+/// foot is higher soon after lift-off and until shortly before touch-down, nearer the
+/// hip, so the Eq. 21 cap of the swing leg, trailing then reaching, holds the waist
+/// down less). The two
+/// forms differ at a = 0.5: the ramps' form there is fuller than the bump.
 #[inline]
-pub fn lift_profile(u: f64) -> f64 {
+pub fn lift_profile(u: f64, share: f64) -> f64 {
     let u = u.clamp(0.0, 1.0);
-    let v = u * (1.0 - u);
-    64.0 * v * v * v
+    if share >= 0.5 {
+        let v = u * (1.0 - u);
+        64.0 * v * v * v
+    } else {
+        smoothstep5(u / share).min(smoothstep5((1.0 - u) / share))
+    }
+}
+
+/// The w in [0, 1] with smoothstep5(w) = s, s clamped to [0, 1] (bisection to 1e-12).
+fn smoothstep5_inverse(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+    while hi - lo > 1e-12 {
+        let mid = 0.5 * (lo + hi);
+        if smoothstep5(mid) < s {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The lift share a of a swing of horizontal travel `travel`, m, by a leg of length
+/// `leg_length` L = L1 + L2, m, lifting `swing_height` h, m. At lift-off the trailing
+/// ankle is about d = travel / 2 behind the stance ankle; a straight leg spanning d
+/// horizontally stands delta = L - sqrt(L^2 - d^2) below full reach (Eq. 21's cap on
+/// the waist). The share is the one whose rise lifts the foot by delta within the
+/// share `TUNING.lift_deficit_share` u* of the swing: smoothstep5(u* / a) = delta / h,
+/// so a = u* / smoothstep5^-1(min(delta / h, 1)), at most 0.5 (the one-bump profile,
+/// also where h <= 0 or d >= L). A short step (delta small against h) keeps the bump;
+/// a long step rises sooner.
+pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64) -> f64 {
+    let d = travel / 2.0;
+    if swing_height <= 0.0 || d >= leg_length || d <= 0.0 {
+        return 0.5;
+    }
+    let deficit = leg_length - (leg_length * leg_length - d * d).sqrt();
+    let w = smoothstep5_inverse(deficit / swing_height);
+    let u_star = crate::gait::tuning::TUNING.lift_deficit_share;
+    if w * 0.5 <= u_star { 0.5 } else { u_star / w }
 }
 
 fn midpoint(a: &Footprint, b: &Footprint) -> [f64; 2] {
@@ -214,6 +263,7 @@ impl Timeline {
             duration: o.settle_s,
             on,
             swing_to: None,
+            lift_share: 0.5,
         });
         zmp.push(ZmpPiece::linear(t, o.settle_s, point, point));
         t += o.settle_s;
@@ -230,9 +280,13 @@ impl Timeline {
                 duration: ds,
                 on,
                 swing_to: None,
+                lift_share: 0.5,
             });
             zmp.push(ZmpPiece::linear(t, ds, point, start));
             t += ds;
+            let from = &footprints[on[swing.index()]];
+            let to = &footprints[fi];
+            let travel = (to.x - from.x).hypot(to.y - from.y);
             phases.push(Phase {
                 support: match swing.other() {
                     Side::Left => Support::Left,
@@ -242,6 +296,7 @@ impl Timeline {
                 duration: ss,
                 on,
                 swing_to: Some(fi),
+                lift_share: lift_share(model.leg(swing).length(), travel, swing_height),
             });
             zmp.push(ZmpPiece::linear(t, ss, start, end));
             t += ss;
@@ -259,11 +314,11 @@ impl Timeline {
             duration: o.settle_s,
             on,
             swing_to: None,
+            lift_share: 0.5,
         });
         zmp.push(ZmpPiece::linear(t, shift, point, mid));
         zmp.push(ZmpPiece::linear(t + shift, o.settle_s - shift, mid, mid));
         t += o.settle_s;
-        let _ = model;
         Ok(Timeline {
             footprints,
             phases,
@@ -320,7 +375,7 @@ impl Timeline {
                     crate::gait::robot::kinematics::ankle_pose(
                         model,
                         [from.x + (to.x - from.x) * s, from.y + (to.y - from.y) * s],
-                        self.swing_height * lift_profile(u),
+                        self.swing_height * lift_profile(u, ph.lift_share),
                         from.yaw + (to.yaw - from.yaw) * s,
                     )
                 }
@@ -492,6 +547,36 @@ mod tests {
         let (feet, _) = tl.feet_at(&m, ph.t0 + 0.3, &mut h);
         let (r, p, _) = feet[1].rotation.euler_angles();
         assert!(r.abs() < 1e-12 && p.abs() < 1e-12);
+    }
+
+    /// The lift share by hand: a straight leg of length L spanning d = travel / 2
+    /// stands delta = L - sqrt(L^2 - d^2) below full reach, and the share's rise
+    /// lifts the foot by delta at u* of the swing. Short steps keep the bump.
+    #[test]
+    fn lift_share_lifts_the_reach_deficit_at_its_share_of_the_swing() {
+        let (l, travel, h) = (0.2, 0.16, 0.02);
+        let a = lift_share(l, travel, h);
+        let deficit = l - (l * l - 0.08_f64 * 0.08).sqrt();
+        assert!(a < 0.5, "{a}");
+        let u_star = crate::gait::tuning::TUNING.lift_deficit_share;
+        assert!((h * lift_profile(u_star, a) - deficit).abs() < 1e-9);
+        assert_eq!(lift_share(l, 0.02, h), 0.5);
+        assert_eq!(lift_share(l, travel, 0.0), 0.5);
+        // Zero at both ends, 1 on the plateau, and C2: the second differences of
+        // the profile stay bounded as the sampling refines (no step in its rate or
+        // acceleration at the ends of the ramps).
+        assert_eq!(lift_profile(0.0, a), 0.0);
+        assert_eq!(lift_profile(1.0, a), 0.0);
+        assert_eq!(lift_profile(0.5, a), 1.0);
+        let du = 1e-4;
+        let acc = |u: f64| {
+            (lift_profile(u + du, a) - 2.0 * lift_profile(u, a) + lift_profile(u - du, a))
+                / (du * du)
+        };
+        for u in [a, 1.0 - a] {
+            // Either side of the ramp's end the acceleration is near 0 (no jump).
+            assert!(acc(u - 2.0 * du).abs() < 1.0 && acc(u + 2.0 * du).abs() < 1.0);
+        }
     }
 
     #[test]
