@@ -114,8 +114,9 @@ pub fn smoothstep5(u: f64) -> f64 {
 /// share a of the swing, a plateau at 1, a quintic fall over the last share a (the
 /// foot is higher soon after lift-off and until shortly before touch-down, nearer the
 /// hip, so the Eq. 21 cap of the swing leg, trailing then reaching, holds the waist
-/// down less). The two
-/// forms differ at a = 0.5: the ramps' form there is fuller than the bump.
+/// down less). The two forms differ at a = 0.5 (the ramps' form there is fuller than
+/// the bump), so a share just below 0.5 lifts more than 0.5 itself; the share is
+/// fixed per swing, so this is no jump in time.
 #[inline]
 pub fn lift_profile(u: f64, share: f64) -> f64 {
     let u = u.clamp(0.0, 1.0);
@@ -562,9 +563,8 @@ mod tests {
         assert!((h * lift_profile(u_star, a) - deficit).abs() < 1e-9);
         assert_eq!(lift_share(l, 0.02, h), 0.5);
         assert_eq!(lift_share(l, travel, 0.0), 0.5);
-        // Zero at both ends, 1 on the plateau, and C2: the second differences of
-        // the profile stay bounded as the sampling refines (no step in its rate or
-        // acceleration at the ends of the ramps).
+        // Zero at both ends, 1 on the plateau, and no jump in the acceleration where
+        // each ramp meets the plateau: its second difference either side is near 0.
         assert_eq!(lift_profile(0.0, a), 0.0);
         assert_eq!(lift_profile(1.0, a), 0.0);
         assert_eq!(lift_profile(0.5, a), 1.0);
@@ -574,7 +574,6 @@ mod tests {
                 / (du * du)
         };
         for u in [a, 1.0 - a] {
-            // Either side of the ramp's end the acceleration is near 0 (no jump).
             assert!(acc(u - 2.0 * du).abs() < 1.0 && acc(u + 2.0 * du).abs() < 1.0);
         }
     }

@@ -185,7 +185,8 @@ fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
 /// takes 37 and 31 iterations and the waists differ by 48 um at most (in double
 /// support, where the knee shaping lowers the waist from the searched height), not
 /// the 0.1 mm issue 14 asked for (113 um with the one-bump swing profile, before
-/// `footsteps::lift_share`). The bound here, 20 um, is seven orders above the plan's rounding.
+/// `footsteps::lift_share`). The bound here, 20 um, is seven orders above the plan's
+/// rounding.
 #[test]
 fn the_circle_radius_moves_the_waist() {
     let (_, default) = index_plan(|_| {});
