@@ -54,9 +54,9 @@ pub struct RollPlan {
 /// does not reach even upright: near lift-off and touch-down the trailing or leading
 /// foot is a step away on the ground, and a straight-leg plan's waist there is held
 /// down by the swing leg already, so any roll would bend the stance knee further).
-/// |roll| is the bound's smooth lower envelope: never above it, 0 wherever the bound
-/// is 0 within the smoothing's reach (so through double support), with angle, rate
-/// and acceleration continuous. Its half-width is `TUNING.roll_blend_share` of the
+/// |roll| is the bound's smooth lower envelope: never above it, exactly 0 wherever the
+/// bound is 0 (every running minimum that reaches such a sample is 0), so through
+/// double support, with angle, rate and acceleration continuous. Its half-width is `TUNING.roll_blend_share` of the
 /// shortest single support, so a slower gait rolls more gently.
 pub fn roll_trajectory(
     model: &Model,
@@ -100,7 +100,7 @@ pub fn roll_trajectory(
     let roll = envelope
         .iter()
         .zip(&stance_sign)
-        .map(|(e, s)| s * e.max(0.0))
+        .map(|(e, s)| s * e)
         .collect();
     RollPlan {
         roll,
