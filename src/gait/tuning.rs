@@ -157,8 +157,9 @@ pub struct Tuning {
     /// The smooth waist's start for its root depth: a smooth upper envelope over
     /// windows of this many seconds (running maximum over +-3 windows, then three
     /// running means), which the limiter then brings within its bounds. Default 0.02
-    /// (hoap1 default request: 12.94 J a cycle and 36 iterations; at 0.01, 13.06 J and
-    /// 32; at 0.04, 12.91 J but the footstep plan's spells fall to 1.7 a cycle).
+    /// (hoap1 default request, measured before step 1 held the waist on the smooth
+    /// waist's surface: 12.94 J a cycle and 36 iterations; at 0.01, 13.06 J and 32; at
+    /// 0.04, 12.91 J but the footstep plan's spells fall to 1.7 a cycle).
     pub smooth_waist_envelope_s: f64,
     /// The smooth waist's last way: a blend of this width everywhere, share of L.
     /// Default 0.006 (1.4 mm on hoap1). It shapes hoap1's 4-step 1 s gait (knee jerk

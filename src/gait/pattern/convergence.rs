@@ -208,6 +208,13 @@ pub trait LoopHooks {
     ) -> Result<(), PlanError> {
         Ok(())
     }
+    /// The waist height the hooks hold sample `t` on at waist position `p` (its x and
+    /// y; m), or `None` to let the COG target set it. Where it is given, step 1 solves
+    /// x and y for the COG target with z on that surface, as where the Eq. 21 clamp
+    /// holds, and the COG's z target becomes the posture's.
+    fn waist_z_on(&self, _inputs: &LoopInputs, _t: usize, _p: &Vector3<f64>) -> Option<f64> {
+        None
+    }
     /// Whether the hooks' own search is at rest after this iteration's step 4 (the
     /// index search's stationarity, DESIGN 1.4): the loop converges only where it is,
     /// as well as within its tolerance.
@@ -428,15 +435,13 @@ pub fn body_poses(
 struct WaistSolver {
     jinv: Matrix3<f64>,
     jinv_xy: Matrix2<f64>,
+    /// The first sample's waist estimate (one Newton step from the finite
+    /// differences' base point), m.
+    first_guess: Vector3<f64>,
 }
 
 impl WaistSolver {
-    fn new(
-        model: &Model,
-        bs: &BodySet,
-        inputs: &LoopInputs,
-        target: &[f64; 3],
-    ) -> (Self, Vector3<f64>) {
+    fn new(model: &Model, bs: &BodySet, inputs: &LoopInputs, target: &[f64; 3]) -> Self {
         let feet = &inputs.feet[0];
         let rot = inputs.waist_rot[0];
         let mut q = [[0.0; 6]; 2];
@@ -464,7 +469,11 @@ impl WaistSolver {
         let jinv_xy = Matrix2::new(j[(0, 0)], j[(0, 1)], j[(1, 0)], j[(1, 1)])
             .try_inverse()
             .unwrap_or_else(Matrix2::identity);
-        (WaistSolver { jinv, jinv_xy }, p0 + jinv * (tv - c0))
+        WaistSolver {
+            jinv,
+            jinv_xy,
+            first_guess: p0 + jinv * (tv - c0),
+        }
     }
 }
 
@@ -475,14 +484,14 @@ fn kinematics_pass(
     inputs: &LoopInputs,
     cfg: &LoopConfig,
     solver: &WaistSolver,
-    first_guess: Vector3<f64>,
+    hooks: &dyn LoopHooks,
     state: &mut LoopState,
 ) -> Result<(), PlanError> {
     let n = state.len();
     // A state that has been solved before (the baseline's, for a straight-leg plan)
     // warm-starts every sample from its own waist.
     let first_pass = state.waist_jinv.len() != n;
-    let mut prev_waist = first_guess;
+    let mut prev_waist = solver.first_guess;
     for t in 0..n {
         let target = Vector3::from(state.cog_target[t]);
         // Warm start: from this sample's previous iteration, or (first pass) from the
@@ -518,7 +527,10 @@ fn kinematics_pass(
         let mut prev_res = f64::INFINITY;
         for _ in 0..MAX_NEWTON_STEPS {
             let mut clamped = false;
-            if cfg.stretched_knee {
+            if let Some(z) = hooks.waist_z_on(inputs, t, &p) {
+                p.z = z;
+                clamped = true;
+            } else if cfg.stretched_knee {
                 let zmax = waist_z_bound(model, &p, &rot, feet, inputs.t[t])?;
                 if p.z >= zmax {
                     p.z = zmax;
@@ -741,7 +753,7 @@ pub fn run(
             "the plan needs at least 3 samples, got {n}"
         )));
     }
-    let (solver, first_guess) = WaistSolver::new(model, bs, inputs, &state.cog_target[0]);
+    let solver = WaistSolver::new(model, bs, inputs, &state.cog_target[0]);
     let dt = inputs.dt;
     let decimate = ((cfg.trace_dt / dt).round() as usize).max(1);
     let mut history = Vec::new();
@@ -750,7 +762,7 @@ pub fn run(
     state.iteration = 0;
     loop {
         // Step 1.
-        kinematics_pass(model, bs, inputs, cfg, &solver, first_guess, state)?;
+        kinematics_pass(model, bs, inputs, cfg, &solver, &*hooks, state)?;
         if hooks.after_kinematics(model, inputs, state)? {
             refresh_bodies(bs, state);
         }

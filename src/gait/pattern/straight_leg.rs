@@ -309,6 +309,10 @@ pub struct StraightLegHooks<'a> {
     /// The smooth waist's limited root depth sigma per sample, sqrt(m) (empty until
     /// its stage's first iteration).
     root_depth: Vec<f64>,
+    /// The smooth waist's surface of the last iteration, per sample the softmin width
+    /// delta (m) and sigma (sqrt(m)): step 1 holds the waist on it as x and y move
+    /// ([`LoopHooks::waist_z_on`]; empty until the stage's first iteration).
+    surface: Vec<(f64, f64)>,
 }
 
 /// The stages of a straight-leg plan's convergent calculation (DESIGN 1.4): the
@@ -325,7 +329,9 @@ enum HookStage {
     KneeLimiter,
     /// Knee shaping by the smooth waist: the waist in closed form from smooth series
     /// ([`StraightLegHooks::shape_waist`]), the blend between the two legs' reaches
-    /// as wide as the given rule says.
+    /// as wide as the given rule says; step 1 keeps the waist on that surface while
+    /// it solves x and y ([`LoopHooks::waist_z_on`]), so the shaped height follows
+    /// the legs' reaches within the pass instead of an iteration behind.
     SmoothWaist(Blend),
 }
 
@@ -433,6 +439,7 @@ impl<'a> StraightLegHooks<'a> {
             desired: Vec::new(),
             searched_z: Vec::new(),
             root_depth: Vec::new(),
+            surface: Vec::new(),
             search: (options.height_search == Some(HeightSearch::Index)).then(|| IndexSearch {
                 step: vec![options.circle_radius.unwrap_or(0.0); inputs.len()],
                 sign: vec![0; inputs.len()],
@@ -964,14 +971,14 @@ impl StraightLegHooks<'_> {
             Blend::Constant => vec![TUNING.smooth_waist_softness * scale; n],
         };
         for t in 0..n {
-            let delta = width[t];
-            let z = match caps[t] {
-                [Some(a), Some(b)] => smooth_min(a, b, delta),
-                [Some(a), None] | [None, Some(a)] => a,
-                [None, None] => continue,
-            } - sigma[t] * sigma[t];
+            let Some(z) = surface_z(caps[t], width[t], sigma[t]) else {
+                continue;
+            };
             self.move_waist_z(model, inputs, state, t, z)?;
         }
+        self.surface.clear();
+        self.surface
+            .extend(width.iter().zip(sigma).map(|(&d, &s)| (d, s)));
         refresh_bodies(self.bodies, state);
         for t in 0..n {
             state.cog_target[t][2] = state.cog[t][2];
@@ -1152,6 +1159,17 @@ impl LoopHooks for StraightLegHooks<'_> {
             state.correction[t][2] = step;
         }
         Ok(())
+    }
+
+    /// In the smooth-waist stage, the surface [`Self::shape_waist`] put the waist on
+    /// at the last iteration: x and y then move along it, so the legs' Eq. 21 reaches
+    /// and the shaped height move with them in the same pass.
+    fn waist_z_on(&self, inputs: &LoopInputs, t: usize, p: &Vector3<f64>) -> Option<f64> {
+        if !matches!(self.stage, HookStage::SmoothWaist(_)) || self.surface.len() != inputs.len() {
+            return None;
+        }
+        let (delta, sigma) = self.surface[t];
+        surface_z(self.leg_reaches(inputs, t, p), delta, sigma)
     }
 
     /// In the search stage of `index`, the search's stationarity at this iteration:
@@ -1392,6 +1410,7 @@ fn shape_knees(
     ] {
         hooks.stage = stage;
         hooks.root_depth.clear();
+        hooks.surface.clear();
         let shaped = run(
             model,
             &prepared.bodies,
@@ -1479,6 +1498,17 @@ pub fn blend_width(gap: &[f64], dt: f64, tau: f64, floor: f64) -> Vec<f64> {
             raw[lo..=hi].iter().sum::<f64>() / (hi - lo + 1) as f64
         })
         .collect()
+}
+
+/// The smooth waist's height from the legs' Eq. 21 reaches (`[left, right]`, m):
+/// softmin_delta of the two less sigma^2, or the one reach given; `None` for none.
+fn surface_z(caps: [Option<f64>; 2], delta: f64, sigma: f64) -> Option<f64> {
+    let top = match caps {
+        [Some(a), Some(b)] => smooth_min(a, b, delta),
+        [Some(a), None] | [None, Some(a)] => a,
+        [None, None] => return None,
+    };
+    Some(top - sigma * sigma)
 }
 
 /// A smooth minimum of `a` and `b`, m: min(a, b) - delta ln(1 + exp(-|a - b| /
