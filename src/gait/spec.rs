@@ -64,8 +64,6 @@ pub enum WaistRoll {
     /// Rolled towards the stance leg in single support, to unload the stance hip roll
     /// joint; 0 at lift-off, touch-down, in double support and the settle phases;
     /// capped by `waist_roll_limit_deg` and by the swing leg's reach (beyond the paper).
-    /// The swing foot then rises sooner after lift-off and lands later (same swing
-    /// height), so the roll can stay up for most of the single support.
     UnloadHip,
 }
 

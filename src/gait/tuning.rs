@@ -115,31 +115,13 @@ pub struct Tuning {
     /// roll's bound estimates the waist's x, y by the sway COG's). Default 1e-4 (20 um
     /// on hoap1, below the 25 um `height_margin`).
     pub roll_reach_slack: f64,
-    /// `waist_roll: unload_hip`: half-width h of the roll's smoothing, share of the
-    /// shortest single support (`waist_roll::roll_trajectory`: the roll is the smooth
-    /// lower envelope of its per-sample reach bound, a running minimum over +-3h then
-    /// three means over +-h, so it takes about 6h to rise to the bound). Narrower
-    /// follows the bound closer but rolls the trunk faster, and its acceleration loads
-    /// the stance hip roll. Default 0.025 (h = 0.04 s, 8 samples, on hoap1's default request; with
-    /// `roll_lift_share` 0.22: hoap1's rolling baseline 30.6 % below the fixed one's
-    /// hip roll energy, OP3's scaled gait 31.3 %). Measured with `roll_lift_share` 0.2
-    /// (`scripts/roll_figures.py`): at 0.015 hoap1's hip roll peaks at 2.98 of its 3 N m
-    /// and at 0.01 breaks it; at 0.02 and 0.025 OP3's knee RMS torque breaks its drive
-    /// rating (0.83 of 0.82 N m); at 0.035 OP3's ZMP error max is 6.6 mm; at 0.05 hoap1
-    /// saves 24 % of the hip roll energy, at 0.12 4 %.
-    pub roll_blend_share: f64,
-    /// `waist_roll: unload_hip`: the largest lift share of a swing
-    /// (`footsteps::lift_profile`; below the share of `lift_deficit_share`'s rule where
-    /// that is larger), so the foot is up soon after lift-off and until shortly before
-    /// touch-down and the roll, which the swing leg's reach holds near 0 while the foot
-    /// is low, has a wide plateau. The swing height is unchanged. Default 0.22 (hoap1
-    /// default request, `roll_blend_share` 0.025: rolling-baseline hip roll energy
-    /// 30.6 % below the fixed baseline's, the plan's total 31.4 % below the fixed 40 deg
-    /// baseline; at 0.5 (the reach rule's share alone, 0.40 on hoap1) 17.8 % and 26.2 %
-    /// (`roll_blend_share` 0.03); at 0.15 the rolled baseline's swing leg runs out of
-    /// reach). OP3's scaled gait: 31.3 % and 40.4 %. On TALOS the roll does not pay,
-    /// with this share or at 0.5 (README).
-    pub roll_lift_share: f64,
+    /// `waist_roll: unload_hip`: share of the roll's window that each quintic ramp of
+    /// its profile takes (0.5: one bump, no plateau). Default 0.5 (hoap1 default
+    /// request, roll limit 12 deg: ramps of 0.15 to 0.35 with the amplitude they allow
+    /// save 17 % instead of 14 % of the baseline's hip roll energy but the straight-leg
+    /// total 18 % instead of 21 % against the fixed baseline: the shorter ramps roll
+    /// the waist faster, and the swing leg's reach holds the plateau lower).
+    pub roll_ramp_share: f64,
     /// Passes of the knee limiter per iteration (limit every knee, move the waist; a
     /// moved waist bends the other knee too). Default 8.
     pub knee_limiter_passes: usize,
@@ -213,8 +195,7 @@ pub const TUNING: Tuning = Tuning {
     lowering_max: 0.05,
     closing_share: 1.0,
     roll_reach_slack: 1e-4,
-    roll_blend_share: 0.025,
-    roll_lift_share: 0.22,
+    roll_ramp_share: 0.5,
     knee_limiter_passes: 8,
     smooth_waist_blend_s: 0.03,
     smooth_waist_floor: 1e-5,

@@ -18,7 +18,7 @@
 
 use crate::gait::output::{PlanError, Support};
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{GaitSpec, PlanSpec, WaistRoll};
+use crate::gait::spec::{GaitSpec, PlanSpec};
 use nalgebra::Isometry3;
 
 /// A footprint: sole centre and yaw.
@@ -163,18 +163,6 @@ pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64) -> f64 {
     if w * 0.5 <= u_star { 0.5 } else { u_star / w }
 }
 
-/// The lift share a swing plans with: `reach_share` ([`lift_share`]), and with
-/// `waist_roll: unload_hip` at most `TUNING.roll_lift_share`. A rolled waist raises
-/// the swing hip by about hip spacing x sin(roll), so the roll can rise only once the
-/// foot is up (`waist_roll::roll_trajectory`); a swing that rises sooner and lands
-/// later (same swing height) leaves the roll a wider plateau.
-fn swing_lift_share(reach_share: f64, waist_roll: WaistRoll) -> f64 {
-    match waist_roll {
-        WaistRoll::Fixed => reach_share,
-        WaistRoll::UnloadHip => reach_share.min(crate::gait::tuning::TUNING.roll_lift_share),
-    }
-}
-
 fn midpoint(a: &Footprint, b: &Footprint) -> [f64; 2] {
     [(a.x + b.x) / 2.0, (a.y + b.y) / 2.0]
 }
@@ -309,10 +297,7 @@ impl Timeline {
                 duration: ss,
                 on,
                 swing_to: Some(fi),
-                lift_share: swing_lift_share(
-                    lift_share(model.leg(swing).length(), travel, swing_height),
-                    o.waist_roll,
-                ),
+                lift_share: lift_share(model.leg(swing).length(), travel, swing_height),
             });
             zmp.push(ZmpPiece::linear(t, ss, start, end));
             t += ss;

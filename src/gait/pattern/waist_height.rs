@@ -14,34 +14,6 @@
 //!
 //! Units: m, s; "per sample^2" where a curvature is given on the sample grid.
 
-/// A smooth function never above `x`: the running minimum over +-3h samples, then
-/// three running means over +-h samples (a cubic B-spline kernel, so the result is C2
-/// in the continuous limit). Each mean at t averages minima over windows that all
-/// contain t, so the result is <= x everywhere. Ends use the shrunk windows.
-pub fn smooth_lower_envelope(x: &[f64], h: usize, out: &mut Vec<f64>, scratch: &mut Vec<f64>) {
-    let n = x.len();
-    out.clear();
-    scratch.clear();
-    if n == 0 {
-        return;
-    }
-    let w = 3 * h;
-    for t in 0..n {
-        let lo = t.saturating_sub(w);
-        let hi = (t + w).min(n - 1);
-        out.push(x[lo..=hi].iter().cloned().fold(f64::INFINITY, f64::min));
-    }
-    for _ in 0..3 {
-        scratch.clear();
-        scratch.extend_from_slice(out);
-        for (t, mean) in out.iter_mut().enumerate() {
-            let lo = t.saturating_sub(h);
-            let hi = (t + h).min(n - 1);
-            *mean = scratch[lo..=hi].iter().sum::<f64>() / (hi - lo + 1) as f64;
-        }
-    }
-}
-
 /// `out[t] = min_s f[s] + a (t - s)^2` over all samples s, exactly, in O(n)
 /// (Felzenszwalb and Huttenlocher's lower envelope of parabolas). `a > 0` per
 /// sample^2. The scratch vectors are resized as needed.
@@ -169,29 +141,6 @@ pub fn closing(x: &mut [f64], a: f64, scratch: &mut HeightScratch) {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
-
-    #[test]
-    fn lower_envelope_stays_below_and_is_smooth() {
-        let x: Vec<f64> = (0..300)
-            .map(|i| {
-                let t = i as f64;
-                let v = 0.27 - 1e-5 * (t - 150.0).abs();
-                if (100..120).contains(&i) { v - 2e-3 } else { v }
-            })
-            .collect();
-        let (mut e, mut s) = (vec![], vec![]);
-        smooth_lower_envelope(&x, 10, &mut e, &mut s);
-        assert!(e.iter().zip(&x).all(|(a, b)| a <= b));
-        let max_dd = (1..299)
-            .map(|t| (e[t + 1] - 2.0 * e[t] + e[t - 1]).abs())
-            .fold(0.0, f64::max);
-        // a 2 mm step spread by a 3-box kernel of half-width 10 has second
-        // differences of about step / 21^2 (the raw input's is the step itself); the
-        // shrunk end windows and the kink add a little
-        assert!(max_dd <= 1.5 * 2e-3 / 441.0, "{max_dd}");
-        smooth_lower_envelope(&[0.25; 40], 10, &mut e, &mut s);
-        assert!(e.iter().all(|&v| (v - 0.25).abs() < 1e-15));
-    }
 
     fn brute_envelope(f: &[f64], a: f64) -> Vec<f64> {
         (0..f.len())

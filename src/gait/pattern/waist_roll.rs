@@ -5,24 +5,23 @@
 //! the hip line and half the hip spacing towards the swing side) and the swing leg.
 //! Rolling the waist towards the stance leg by phi turns that load's lever arm
 //! (r_y, r_z) about the hip roll axis into r_y cos phi - r_z sin phi, so the gravity
-//! moment falls. The swing hip rises by about hip spacing x sin phi, so at every
-//! sample the roll is bounded by the largest roll at which the swing leg still
-//! reaches its planned path with the stance leg straight (the highest waist a
-//! straight-leg plan can take, Eq. 21), so the swing height is unchanged; and by
-//! `waist_roll_limit_deg`. The roll is the smooth lower envelope of that bound
-//! (`waist_height::smooth_lower_envelope`, half-width `TUNING.roll_blend_share` of
-//! the single support): never above it, so 0 at lift-off, touch-down, in double
-//! support and the settle phases, with angle, rate and acceleration continuous. With
-//! the roll the swing rises sooner (`TUNING.roll_lift_share`, `footsteps`), since the
-//! bound stays near 0 while the foot is low.
+//! moment falls. The swing hip rises by about hip spacing x sin phi, so per single
+//! support phase the roll lives on a window [t0, t1] inside the phase where the
+//! swing leg has reach to spare (see [`roll_trajectory`]) as `phi(t) = A b(u)`,
+//! u = (t - t0) / (t1 - t0), with the plateau profile b ([`plateau_profile`]: quintic
+//! ramps with zero rate and acceleration at both ends), so angle, rate and
+//! acceleration are continuous with the roll of 0 at lift-off, touch-down, in double
+//! support and the settle phases. A is the largest amplitude up to the limit at which
+//! the swing leg still reaches its planned path with the stance leg straight (the
+//! highest waist a straight-leg plan can take, Eq. 21), so the swing height is
+//! unchanged. The ramp share is `TUNING.roll_ramp_share`.
 //!
 //! Frames: world x forward, y left, z up; the roll is about the waist's own x axis
 //! after its yaw (intrinsic Z-Y-X, DESIGN 1), rad, positive = left side up.
 
 use super::convergence::LoopInputs;
-use super::footsteps::Timeline;
+use super::footsteps::{Timeline, smoothstep5};
 use super::sway::SwayTrajectory;
-use super::waist_height::smooth_lower_envelope;
 use crate::gait::output::Support;
 use crate::gait::robot::kinematics::{hip_position, max_waist_z};
 use crate::gait::robot::model::{Model, Side};
@@ -32,32 +31,43 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 /// Bisection steps of the per-sample roll bound (2^-30 of the limit).
 const BISECTION_STEPS: usize = 30;
 
-/// The roll trajectory: per sample (rad) and the smoothing that made it.
+/// The roll profile on a window, u in [0, 1]: a quintic ramp ([`smoothstep5`], zero
+/// rate and acceleration at both ends) up over the first `ramp` share (at most 1/2),
+/// 1 between, down over the last. Its third derivative is at most 60 / ramp^3.
+pub fn plateau_profile(u: f64, ramp: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    smoothstep5((u / ramp).min(1.0)) * smoothstep5(((1.0 - u) / ramp).min(1.0))
+}
+
+/// The roll of one single support phase: `amplitude b((t - t0) / (t1 - t0), ramp)`
+/// ([`plateau_profile`]) on the window [t0, t1], 0 outside it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RollWindow {
+    /// s
+    pub t0: f64,
+    /// s
+    pub t1: f64,
+    /// Signed peak roll, rad (negative for a left stance leg).
+    pub amplitude: f64,
+    /// Ramp share of the window at each end.
+    pub ramp: f64,
+}
+
+/// The roll trajectory: per sample (rad) and per single support phase.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RollPlan {
     pub roll: Vec<f64>,
-    /// Per sample, the largest roll towards the stance leg at which the swing leg
-    /// still reaches its path from the straight-stance waist (rad, >= 0; 0 in double
-    /// support and wherever the upright swing leg does not reach).
-    pub bound: Vec<f64>,
-    /// Half-width h of the smoothing's running means, samples: |roll| is the smooth
-    /// lower envelope of `bound` ([`smooth_lower_envelope`]), so its third difference
-    /// is at most 4 max(bound) / (2h + 1)^3.
-    pub half_width: usize,
+    pub windows: Vec<RollWindow>,
 }
 
 /// The roll at every sample of `inputs` (rad; 0 outside single support), for a waist
 /// roll limit `limit` (rad). `inputs.waist_rot` must still be upright (yaw only).
 ///
-/// Per sample of single support the bound is the largest roll, up to `limit`, at
-/// which the swing leg reaches its foot from the straight-stance waist (0 where it
-/// does not reach even upright: near lift-off and touch-down the trailing or leading
+/// Per single support phase the window is the run of samples around the phase's
+/// middle where the swing leg reaches its foot from the straight-stance waist with the
+/// waist upright (near lift-off and touch-down it does not: the trailing or leading
 /// foot is a step away on the ground, and a straight-leg plan's waist there is held
 /// down by the swing leg already, so any roll would bend the stance knee further).
-/// |roll| is the bound's smooth lower envelope: never above it, exactly 0 wherever the
-/// bound is 0 (every running minimum that reaches such a sample is 0), so through
-/// double support, with angle, rate and acceleration continuous. Its half-width is `TUNING.roll_blend_share` of the
-/// shortest single support, so a slower gait rolls more gently.
 pub fn roll_trajectory(
     model: &Model,
     timeline: &Timeline,
@@ -65,48 +75,47 @@ pub fn roll_trajectory(
     sway: &SwayTrajectory,
     limit: f64,
 ) -> RollPlan {
-    let n = inputs.len();
-    let mut bound = vec![0.0; n];
-    let mut stance_sign = vec![0.0; n];
+    let mut plan = RollPlan {
+        roll: vec![0.0; inputs.len()],
+        windows: Vec::new(),
+    };
     let mut hint = 0;
-    for (t, support) in inputs.support.iter().enumerate() {
-        let stance = match support {
+    for phase in &timeline.phases {
+        let stance = match phase.support {
             Support::Left => Side::Left,
             Support::Right => Side::Right,
             Support::Double => continue,
         };
+        let samples: Vec<(usize, [f64; 2])> = phase_samples(inputs, phase.t0, phase.duration)
+            .into_iter()
+            .map(|t| (t, sway.eval(inputs.t[t], &mut hint).pos))
+            .collect();
+        let Some((t0, t1)) = reach_window(model, inputs, stance, &samples) else {
+            continue;
+        };
+        let ramp = TUNING.roll_ramp_share;
+        let inside: Vec<_> = samples
+            .iter()
+            .filter(|(t, _)| inputs.t[*t] > t0 && inputs.t[*t] < t1)
+            .map(|&(t, xy)| {
+                let u = (inputs.t[t] - t0) / (t1 - t0);
+                (t, xy, plateau_profile(u, ramp))
+            })
+            .collect();
+        let amplitude = window_amplitude(model, inputs, stance, &inside, limit);
         // Towards the stance leg: left stance rolls the left side down (phi < 0).
-        stance_sign[t] = -stance.sign();
-        let xy = sway.eval(inputs.t[t], &mut hint).pos;
-        let reaches = swing_shortfall(model, inputs, t, xy, stance, 0.0).is_some_and(|s| s < 0.0);
-        if reaches {
-            bound[t] = sample_bound(model, inputs, t, xy, stance, limit);
+        let signed = -stance.sign() * amplitude;
+        for &(t, _, b) in &inside {
+            plan.roll[t] = signed * b;
         }
+        plan.windows.push(RollWindow {
+            t0,
+            t1,
+            amplitude: signed,
+            ramp,
+        });
     }
-    let shortest = timeline
-        .phases
-        .iter()
-        .filter(|p| p.support != Support::Double)
-        .map(|p| p.duration)
-        .fold(f64::INFINITY, f64::min);
-    let share = TUNING.roll_blend_share;
-    let half_width = if shortest.is_finite() {
-        ((share * shortest / inputs.dt).round() as usize).max(1)
-    } else {
-        1
-    };
-    let (mut envelope, mut scratch) = (Vec::new(), Vec::new());
-    smooth_lower_envelope(&bound, half_width, &mut envelope, &mut scratch);
-    let roll = envelope
-        .iter()
-        .zip(&stance_sign)
-        .map(|(e, s)| s * e)
-        .collect();
-    RollPlan {
-        roll,
-        bound,
-        half_width,
-    }
+    plan
 }
 
 /// Rolls the waist attitude of every sample by `roll` (rad) about its own x axis.
@@ -114,6 +123,80 @@ pub fn apply(inputs: &mut LoopInputs, roll: &[f64]) {
     for (rot, &phi) in inputs.waist_rot.iter_mut().zip(roll) {
         *rot *= UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi);
     }
+}
+
+/// The samples strictly inside a phase.
+fn phase_samples(inputs: &LoopInputs, t0: f64, duration: f64) -> Vec<usize> {
+    inputs
+        .t
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &t)| {
+            let u = (t - t0) / duration;
+            (u > 0.0 && u < 1.0).then_some(i)
+        })
+        .collect()
+}
+
+/// The run of samples around the phase's middle sample where the upright swing leg
+/// reaches its foot from the straight-stance waist; the window's ends are the times
+/// of the last sample before it and the first after it, s. `None` where the middle
+/// sample does not reach.
+fn reach_window(
+    model: &Model,
+    inputs: &LoopInputs,
+    stance: Side,
+    samples: &[(usize, [f64; 2])],
+) -> Option<(f64, f64)> {
+    let reaches = |k: usize| {
+        let (t, xy) = samples[k];
+        swing_shortfall(model, inputs, t, xy, stance, 0.0).is_some_and(|s| s < 0.0)
+    };
+    let mid = samples.len() / 2;
+    if samples.is_empty() || !reaches(mid) {
+        return None;
+    }
+    let (mut a, mut b) = (mid, mid);
+    while a > 0 && reaches(a - 1) {
+        a -= 1;
+    }
+    while b + 1 < samples.len() && reaches(b + 1) {
+        b += 1;
+    }
+    let time = |k: usize| inputs.t[samples[k].0];
+    let t0 = if a > 0 {
+        time(a - 1)
+    } else {
+        time(a) - inputs.dt
+    };
+    let t1 = if b + 1 < samples.len() {
+        time(b + 1)
+    } else {
+        time(b) + inputs.dt
+    };
+    Some((t0, t1))
+}
+
+/// The largest amplitude A <= `limit` at which every sample of the window keeps its
+/// swing leg within reach: per sample the largest roll that does ([`sample_bound`]),
+/// divided by the profile b there.
+fn window_amplitude(
+    model: &Model,
+    inputs: &LoopInputs,
+    stance: Side,
+    inside: &[(usize, [f64; 2], f64)],
+    limit: f64,
+) -> f64 {
+    let mut amplitude = limit;
+    for &(t, xy, b) in inside {
+        if b <= 0.0 {
+            continue;
+        }
+        // Only a bound below the current amplitude can lower it.
+        let bound = sample_bound(model, inputs, t, xy, stance, amplitude * b);
+        amplitude = amplitude.min(bound / b);
+    }
+    amplitude
 }
 
 /// How far the stance-side waist height bound (Eq. 21) exceeds the swing leg's at
@@ -199,9 +282,10 @@ mod tests {
     }
 
     /// Angle, rate and acceleration are continuous: the roll is 0 in double support,
-    /// towards the stance leg in single support and below its reach bound, every single
-    /// support rolls, and the sampled third differences stay within what the smoothing
-    /// allows.
+    /// towards the stance leg in single support, and its sampled third differences stay
+    /// within what the window's smooth profile gives (A 60 / (ramp T)^3 dt^3, see
+    /// [`plateau_profile`]): a step in the rate or the acceleration would show as a
+    /// third difference of the step times dt or dt^2.
     #[test]
     fn roll_is_continuous_and_zero_outside_single_support() {
         let (m, p) = rolled(12.0);
@@ -212,6 +296,7 @@ mod tests {
             assert!((a - b).abs() < 1e-12);
         }
         let inputs = &p.inputs;
+        let dt = inputs.dt;
         for (t, s) in inputs.support.iter().enumerate() {
             if *s == Support::Double {
                 assert_eq!(roll[t], 0.0, "roll at t = {}", inputs.t[t]);
@@ -228,62 +313,50 @@ mod tests {
             max.to_degrees()
         );
         assert!(max <= 12f64.to_radians() + 1e-12);
-        // Every single support rolls, and the roll stays below its bound.
-        for phase in p
+        let singles = p
             .timeline
             .phases
             .iter()
-            .filter(|ph| ph.support != Support::Double)
-        {
-            let inside = phase_samples(inputs, phase.t0, phase.duration);
-            let peak = inside.iter().fold(0.0_f64, |a, &t| a.max(roll[t].abs()));
-            assert!(
-                peak > 1f64.to_radians(),
-                "phase at {} s: {peak} rad",
-                phase.t0
-            );
-        }
-        for (t, (r, b)) in roll.iter().zip(&plan.bound).enumerate() {
-            assert!(
-                r.abs() <= b + 1e-12,
-                "t = {}: roll {r} above its bound {b}",
-                inputs.t[t]
-            );
-        }
-        // The third differences of three running means of width w = 2h + 1 over a
-        // series in [0, M]: each mean's difference is (f[t+h+1] - f[t-h]) / w, so
-        // |Delta^3| <= 4 M / w^3 (a jerk of 4 M / (w dt)^3). A step in the rate or the
-        // acceleration would show as a third difference of the step times dt or dt^2.
-        let top = plan.bound.iter().fold(0.0_f64, |a, b| a.max(*b));
-        let w = (2 * plan.half_width + 1) as f64;
-        let bound = 4.0 * top / w.powi(3);
+            .filter(|ph| ph.support != Support::Double);
+        assert_eq!(
+            plan.windows.len(),
+            singles.count(),
+            "every single support rolls"
+        );
         for t in 3..roll.len() {
             let d3 = roll[t] - 3.0 * roll[t - 1] + 3.0 * roll[t - 2] - roll[t - 3];
+            let (t_lo, t_hi) = (inputs.t[t - 3], inputs.t[t]);
+            let bound = plan
+                .windows
+                .iter()
+                .filter(|w| w.t1 > t_lo && w.t0 < t_hi)
+                .map(|w| w.amplitude.abs() * 60.0 / (w.ramp * (w.t1 - w.t0)).powi(3))
+                .fold(0.0, f64::max);
             assert!(
-                d3.abs() <= bound * (1.0 + 1e-9),
-                "third difference {d3:e} at {} s, bound {bound:e}",
+                d3.abs() <= bound * dt.powi(3) * 1.01 + 1e-15,
+                "third difference {d3:e} at {} s",
                 inputs.t[t]
             );
         }
-        // and that bound is not loose by orders of magnitude
-        assert!(plan.half_width >= 2, "half-width {}", plan.half_width);
-        let peak_d3 = (3..roll.len())
-            .map(|t| (roll[t] - 3.0 * roll[t - 1] + 3.0 * roll[t - 2] - roll[t - 3]).abs())
-            .fold(0.0, f64::max);
-        assert!(peak_d3 > 0.05 * bound, "peak {peak_d3:e} against {bound:e}");
     }
 
-    /// The samples strictly inside a phase.
-    fn phase_samples(inputs: &LoopInputs, t0: f64, duration: f64) -> Vec<usize> {
-        inputs
-            .t
-            .iter()
-            .enumerate()
-            .filter_map(|(i, &t)| {
-                let u = (t - t0) / duration;
-                (u > 0.0 && u < 1.0).then_some(i)
-            })
-            .collect()
+    /// The profile: 0 with zero rate and acceleration at both ends (it grows as the
+    /// cube of the distance from them), 1 on the plateau, and at ramp 1/2 one bump.
+    #[test]
+    fn plateau_profile_is_smooth_at_its_ends() {
+        for ramp in [0.5, 0.35, 0.25, 0.15] {
+            let h = 1e-3;
+            let b = |x: f64| plateau_profile(x, ramp);
+            for (end, inner) in [(0.0, h), (1.0, 1.0 - h)] {
+                assert_eq!(b(end), 0.0);
+                assert!(b(inner) <= 10.0 * (h / ramp).powi(3) * 1.0001, "{ramp}");
+            }
+            assert_eq!(b(0.5), 1.0);
+            if ramp < 0.5 {
+                assert_eq!(b(ramp), 1.0);
+                assert_eq!(b(1.0 - ramp), 1.0);
+            }
+        }
     }
 
     fn upright(inputs: &LoopInputs) -> LoopInputs {

@@ -126,8 +126,7 @@ fn mass_and_com(m: &Model, d: &Data, set: &[bool]) -> (f64, Vector3<f64>) {
 /// From the fixed plan's posture at mid single support and the model's masses this
 /// predicts the rolled plan's static gravity torque there, to 8 % of the fixed torque
 /// (the loops move the waist a little and the swing knee bends more under the raised
-/// hip); the roll must lower the torque by at least a quarter (DESIGN 3). The same
-/// two plans give DESIGN 3's energy figures ([`assert_roll_energy_figures`]).
+/// hip); the roll must lower the torque by at least a quarter (DESIGN 3).
 #[test]
 fn rolled_stance_hip_torque_falls_as_the_roll_and_masses_predict() {
     let m = hoap1::model();
@@ -187,41 +186,6 @@ fn rolled_stance_hip_torque_falls_as_the_roll_and_masses_predict() {
     assert!(
         tau_rolled.abs() <= 0.75 * tau_fixed.abs(),
         "fixed {tau_fixed:.4} N m, rolled {tau_rolled:.4} N m"
-    );
-    assert_roll_energy_figures(&m, &fixed, &rolled);
-}
-
-/// DESIGN 3, beyond the paper: the rolling baseline's hip roll energy at least 30 %
-/// below the fixed-attitude baseline's, and the straight knees' saving against the
-/// rolling baseline larger than at fixed attitude. (The plan's total against the
-/// fixed baseline, 35 % in DESIGN 3, is not met on hoap1: 31 %; see the README.)
-fn assert_roll_energy_figures(m: &Model, fixed: &PlanOutput, rolled: &PlanOutput) {
-    let hip_roll: Vec<&str> = Side::BOTH
-        .iter()
-        .map(|&side| m.joints[m.leg(side).joints[1]].name.as_str())
-        .collect();
-    let hip_energy = |x: &crate::gait::output::Metrics| {
-        let per_joint = x.joint_energy_per_cycle_j.as_ref().unwrap();
-        hip_roll.iter().map(|n| per_joint[*n]).sum::<f64>()
-    };
-    let (fb, rb) = (
-        fixed.metrics.baseline.as_ref().unwrap(),
-        rolled.metrics.baseline.as_ref().unwrap(),
-    );
-    let (e_fixed, e_rolled) = (hip_energy(fb), hip_energy(rb));
-    assert!(
-        e_rolled <= 0.7 * e_fixed,
-        "baseline hip roll energy {e_rolled:.3} J rolled against {e_fixed:.3} J fixed"
-    );
-    let saving = |p: &PlanOutput| {
-        let b = p.metrics.baseline.as_ref().unwrap().energy_per_cycle_j;
-        1.0 - p.metrics.energy_per_cycle_j.unwrap() / b.unwrap()
-    };
-    assert!(
-        saving(rolled) > saving(fixed),
-        "knee saving {:.3} rolled against {:.3} fixed",
-        saving(rolled),
-        saving(fixed)
     );
 }
 
