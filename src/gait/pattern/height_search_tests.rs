@@ -182,7 +182,7 @@ fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
 /// Doubling the circle radius changes the course of the search (its iteration count)
 /// and the waist trajectory. The radius is each sample's first step, so a search
 /// that converges forgets most of it: hoap1's default request at r = 2 mm and 4 mm
-/// takes 37 and 31 iterations and the waists differ by 48 um at most (in double
+/// takes 28 and 25 iterations and the waists differ by 48 um at most (in double
 /// support, where the knee shaping lowers the waist from the searched height), not
 /// the 0.1 mm issue 14 asked for (113 um with the one-bump swing profile, before
 /// `footsteps::lift_share`). The bound here, 20 um, is seven orders above the plan's
@@ -202,7 +202,7 @@ fn default_circle_radius() -> f64 {
 }
 
 /// `index: kti` gives a different plan from `ksi` (KTI quasi-statically): a different
-/// waist trajectory and joints. The difference is small (hoap1 default: 22 um of waist
+/// waist trajectory and joints. The difference is small (hoap1 default: 38 um of waist
 /// at most), since most stance samples are held at the reach cap, where no index is
 /// evaluated, and on the others both indexes ask for a straighter knee.
 #[test]
