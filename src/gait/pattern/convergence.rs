@@ -26,7 +26,7 @@ use crate::gait::output::{
     IterationRecord, PlanError, Progress, ProgressFn, Stage, StopReason, Support,
 };
 use crate::gait::robot::kinematics::{
-    BodySet, NBODIES, NUMERIC_IK_TOL_M, NUMERIC_IK_TOL_RAD, leg_ik, max_waist_z,
+    BodySet, JointTrig, NBODIES, NUMERIC_IK_TOL_M, NUMERIC_IK_TOL_RAD, leg_ik_trig, max_waist_z,
 };
 use crate::gait::robot::model::{GRAVITY, Model, Side};
 use crate::gait::robot::numeric_ik::{self, leg_ik_numeric};
@@ -34,8 +34,28 @@ use crate::gait::spec::Smoothing;
 use crate::gait::tuning::TUNING;
 use nalgebra::{Isometry3, Matrix2, Matrix3, Translation3, UnitQuaternion, Vector2, Vector3};
 
-/// COG accuracy of the waist solve, m (DESIGN 1.3 step 1).
+/// COG accuracy of the waist solve, m (DESIGN 1.3 step 1): its largest value. A
+/// loop over n samples solves to `options.tolerance / n` within
+/// [`COG_TOLERANCE_FLOOR`, `COG_TOLERANCE`] ([`cog_tolerance`]).
 pub const COG_TOLERANCE: f64 = 1e-7;
+/// The smallest COG accuracy the waist solve is asked for, m: a loop tolerance that no
+/// plan meets (1e-15 m) then costs a few Newton steps a sample more, not 50 (the
+/// clamped solve's fixed x, y Jacobian converges linearly; at 1e-11 it needed more
+/// than 50 on hoap1). A solve that stops short of it but within [`COG_TOLERANCE`]
+/// stands.
+pub const COG_TOLERANCE_FLOOR: f64 = 1e-9;
+
+/// The waist solve's COG accuracy for a loop over `samples` samples with convergence
+/// threshold `tolerance` on sum |e_g|, m: the threshold's share per sample, within
+/// [`COG_TOLERANCE_FLOOR`, `COG_TOLERANCE`]. The solve's residuals make ZMP errors that
+/// the next correction returns, a floor of about a quarter of the accuracy per sample
+/// in sum |e_g| (hoap1, 80 steps at 1e-7: 8e-4 m, 2.5e-8 a sample), so at a fixed
+/// accuracy a walk of more than about 4 x tolerance / accuracy samples could not
+/// converge (at 1e-7 and the default 1e-3, 160 steps of 2 s did not; the index search
+/// fell back to the reach ladder after 100 iterations).
+pub fn cog_tolerance(tolerance: f64, samples: usize) -> f64 {
+    (tolerance / samples.max(1) as f64).clamp(COG_TOLERANCE_FLOOR, COG_TOLERANCE)
+}
 /// Newton steps per sample before the waist solve gives up.
 pub const MAX_NEWTON_STEPS: usize = 50;
 /// How far past L1 + L2 a commanded ankle may be before the plan fails, m.
@@ -369,7 +389,9 @@ fn first_loop(
     }
 }
 
-/// Body poses and COG of one posture: both legs by IK for `waist` and the feet.
+/// Body poses and COG of one posture: both legs by IK for `waist` and the feet. A leg
+/// with the analytic IK leaves its joint values in `trig` only (see
+/// [`settle_angles`]); a numeric one warm-starts from and writes `q`.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_posture(
@@ -378,23 +400,43 @@ fn evaluate_posture(
     waist: &Isometry3<f64>,
     feet: &[Isometry3<f64>; 2],
     q: &mut [[f64; 6]; 2],
+    trig: &mut [JointTrig; 2],
     straight: &mut [bool; 2],
     dist: &mut [f64; 2],
     poses: &mut [BodyPose],
 ) -> Vector3<f64> {
     for side in Side::BOTH {
         let s = side.index();
-        let sol = if model.leg(side).analytic_ik {
-            leg_ik(model, side, waist, &feet[s])
+        let (t, knee_straight, d) = if model.leg(side).analytic_ik {
+            let sol = leg_ik_trig(model, side, waist, &feet[s]);
+            (sol.trig, sol.knee_straight, sol.hip_ankle_distance)
         } else {
             // Warm-started from this sample's previous solution.
-            leg_ik_numeric(model, side, waist, &feet[s], &q[s])
+            let sol = leg_ik_numeric(model, side, waist, &feet[s], &q[s]);
+            q[s] = sol.q;
+            (
+                JointTrig::of(&sol.q),
+                sol.knee_straight,
+                sol.hip_ankle_distance,
+            )
         };
-        q[s] = sol.q;
-        straight[s] = sol.knee_straight;
-        dist[s] = sol.hip_ankle_distance;
+        trig[s] = t;
+        straight[s] = knee_straight;
+        dist[s] = d;
     }
-    body_poses(bs, waist, q, poses)
+    body_poses_of(bs, waist, poses, |side, legp| {
+        bs.leg_poses_trig(side, waist, &trig[side.index()], legp)
+    })
+}
+
+/// The joint values of the analytic legs from their cosines and sines, once a
+/// sample's waist is solved (the numeric legs' are in `q` already).
+fn settle_angles(model: &Model, trig: &[JointTrig; 2], q: &mut [[f64; 6]; 2]) {
+    for side in Side::BOTH {
+        if model.leg(side).analytic_ik {
+            q[side.index()] = trig[side.index()].angles();
+        }
+    }
 }
 
 /// Body poses from the waist and leg joints; returns the COG.
@@ -404,6 +446,20 @@ pub fn body_poses(
     waist: &Isometry3<f64>,
     q: &[[f64; 6]; 2],
     poses: &mut [BodyPose],
+) -> Vector3<f64> {
+    body_poses_of(bs, waist, poses, |side, legp| {
+        bs.leg_poses(side, waist, &q[side.index()], legp)
+    })
+}
+
+/// Body poses with `leg_poses(side, out)` giving each leg's carrier frames; returns
+/// the COG.
+#[inline]
+fn body_poses_of(
+    bs: &BodySet,
+    waist: &Isometry3<f64>,
+    poses: &mut [BodyPose],
+    leg_poses: impl Fn(Side, &mut [Isometry3<f64>; 6]),
 ) -> Vector3<f64> {
     let b0 = &bs.bodies[0];
     let c0 = waist.transform_point(&b0.com.into()).coords;
@@ -415,7 +471,7 @@ pub fn body_poses(
     let mut legp = [Isometry3::identity(); 6];
     for side in Side::BOTH {
         let s = side.index();
-        bs.leg_poses(side, waist, &q[s], &mut legp);
+        leg_poses(side, &mut legp);
         for k in 0..6 {
             let b = 1 + 6 * s + k;
             let body = &bs.bodies[b];
@@ -445,13 +501,16 @@ impl WaistSolver {
         let feet = &inputs.feet[0];
         let rot = inputs.waist_rot[0];
         let mut q = [[0.0; 6]; 2];
+        let mut trig = [JointTrig::of(&[0.0; 6]); 2];
         let mut st = [false; 2];
         let mut d = [0.0; 2];
         let mut poses = [BodyPose::default(); NBODIES];
         let tv = Vector3::from(*target);
         let mut eval = |p: &Vector3<f64>| {
             let w = Isometry3::from_parts(Translation3::from(*p), rot);
-            evaluate_posture(model, bs, &w, feet, &mut q, &mut st, &mut d, &mut poses)
+            evaluate_posture(
+                model, bs, &w, feet, &mut q, &mut trig, &mut st, &mut d, &mut poses,
+            )
         };
         // Initial guess: the COG offset of a posture with the waist above the target.
         let guess = tv + Vector3::new(0.0, 0.0, 0.05);
@@ -491,6 +550,7 @@ fn kinematics_pass(
     // A state that has been solved before (the baseline's, for a straight-leg plan)
     // warm-starts every sample from its own waist.
     let first_pass = state.waist_jinv.len() != n;
+    let cog_tol = cog_tolerance(cfg.tolerance, n);
     let mut prev_waist = solver.first_guess;
     for t in 0..n {
         let target = Vector3::from(state.cog_target[t]);
@@ -521,7 +581,9 @@ fn kinematics_pass(
             state.q_leg[t] = state.q_leg[t - 1];
         }
         let poses = &mut state.poses[t * NBODIES..(t + 1) * NBODIES];
+        let mut trig = [JointTrig::of(&[0.0; 6]); 2];
         let mut done = false;
+        let mut last_clamped = false;
         let mut residual = f64::INFINITY;
         let mut gain = 1.0_f64;
         let mut prev_res = f64::INFINITY;
@@ -544,6 +606,7 @@ fn kinematics_pass(
                 &waist,
                 feet,
                 &mut state.q_leg[t],
+                &mut trig,
                 &mut state.knee_straight[t],
                 &mut state.hip_ankle[t],
                 poses,
@@ -565,10 +628,11 @@ fn kinematics_pass(
             prev_res = r;
             state.waist[t] = waist;
             state.cog[t] = cog.into();
+            last_clamped = clamped;
             if clamped {
                 let exy = Vector2::new(err.x, err.y);
                 residual = exy.norm();
-                if residual < COG_TOLERANCE {
+                if residual < cog_tol {
                     // The straight-kneed posture's COG becomes the target (Eq. 21).
                     state.cog_target[t][2] = cog.z;
                     done = true;
@@ -596,7 +660,7 @@ fn kinematics_pass(
                     }
                 }
                 last_free = Some((p, cog));
-                if residual < COG_TOLERANCE {
+                if residual < cog_tol {
                     done = true;
                     break;
                 }
@@ -604,6 +668,15 @@ fn kinematics_pass(
             }
         }
         state.waist_jinv[t] = jinv;
+        settle_angles(model, &trig, &mut state.q_leg[t]);
+        if !done && residual < COG_TOLERANCE {
+            // Short of the loop's share but within DESIGN's 1e-7 m: the last posture
+            // stands (where clamped, with its COG height as the target, as above).
+            if last_clamped {
+                state.cog_target[t][2] = state.cog[t][2];
+            }
+            done = true;
+        }
         if !done {
             return Err(PlanError::CogSolve {
                 time_s: inputs.t[t],
@@ -1023,5 +1096,45 @@ mod tests {
             "free: {}",
             free.iterations
         );
+    }
+
+    /// The waist solve meets its accuracy at every sample: after a constant-height
+    /// loop at `tolerance: 1e-5` m on the default request (4,401 samples, so 2.3e-9 m a
+    /// sample, below the 1e-7 m bound), every sample's COG is within that of the
+    /// target it was solved for, and the loop converges below the tolerance.
+    #[test]
+    fn the_waist_solve_meets_the_tolerance_share_of_every_sample() {
+        use crate::gait::output::Stage;
+        use crate::gait::pattern::constant_height::{constant_height_config, prepare, sway_state};
+        assert_eq!(cog_tolerance(1e-3, 100), COG_TOLERANCE);
+        let m = crate::gait::robot::hoap1::model();
+        let mut r = crate::request::PlanRequest::default_request();
+        r.options = Some(crate::request::PlanOptions {
+            tolerance: Some(1e-5),
+            ..Default::default()
+        });
+        let spec = r.resolve(&m).unwrap();
+        let prepared = prepare(&m, &spec).unwrap();
+        let cfg = constant_height_config(&spec, Stage::Baseline);
+        let mut state = sway_state(&prepared, spec.options.com_height);
+        let n = state.len();
+        let tol = cog_tolerance(1e-5, n);
+        assert!((tol - 1e-5 / n as f64).abs() < 1e-20 && tol < COG_TOLERANCE);
+        let out = run(
+            &m,
+            &prepared.bodies,
+            &prepared.inputs,
+            &mut state,
+            &cfg,
+            &mut NoHooks,
+            &mut |_| true,
+        )
+        .unwrap();
+        assert!(out.converged, "{:?}", out.stop_reason);
+        assert!(out.history.last().unwrap().correction_sum_m < 1e-5);
+        let worst = (0..n)
+            .map(|t| (Vector3::from(state.cog[t]) - Vector3::from(state.cog_target[t])).norm())
+            .fold(0.0, f64::max);
+        assert!(worst < tol, "{worst:e} m against {tol:e}");
     }
 }

@@ -258,3 +258,36 @@ fn the_history_shows_the_search_and_the_baseline_is_constant_height() {
     assert_eq!(mt.height_step_max_m, Some(0.0));
     assert_baseline_is_the_constant_height_plan(&m, &out);
 }
+
+/// A tight loop tolerance converges by the index search: 4 steps (2,001 samples) at
+/// `tolerance: 2e-5` m. The waist solve's COG accuracy is the tolerance's share per
+/// sample (`convergence::cog_tolerance`); at a fixed 1e-7 m its residuals left a floor
+/// near 5e-5 m in sum |e_g|, the search never converged and the plan fell back to the
+/// reach ladder after 197 iterations.
+#[test]
+fn a_tight_tolerance_converges_by_the_index_search() {
+    let m = crate::gait::robot::hoap1::model();
+    let mut r = PlanRequest::default_request();
+    r.gait = crate::request::GaitRequest::Regular(crate::request::RegularGait {
+        steps: Some(4),
+        ..Default::default()
+    });
+    r.options = Some(PlanOptions {
+        tolerance: Some(2e-5),
+        ..Default::default()
+    });
+    let spec = r.resolve(&m).unwrap();
+    let out = plan_straight_leg(&m, &spec, &mut |_| true).unwrap();
+    let mt = &out.metrics;
+    assert_eq!(mt.height_search.as_deref(), Some("index"));
+    assert!(mt.converged, "{:?}", mt.stop_reason);
+    // No failed attempt: the iterations run are the plan's (and the first pass).
+    assert_eq!(
+        mt.iterations_run,
+        mt.iterations + 1,
+        "{} made the plan",
+        mt.iterations
+    );
+    let last = out.iterations.last().unwrap();
+    assert!(last.correction_sum_m < 2e-5, "{}", last.correction_sum_m);
+}

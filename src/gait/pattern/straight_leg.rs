@@ -71,7 +71,7 @@ use crate::gait::output::{
     BaselineOutput, Metrics, PlanError, PlanOutput, Progress, ProgressFn, Stage, Support,
     Trajectory,
 };
-use crate::gait::robot::kinematics::{BodySet, NBODIES, solve_leg};
+use crate::gait::robot::kinematics::{BodySet, NBODIES, max_waist_z, solve_leg, solve_leg_trig};
 use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::{HeightSearch, KneeIndex, OptionsSpec, PlanSpec};
 use crate::gait::tuning::TUNING;
@@ -490,13 +490,12 @@ impl<'a> StraightLegHooks<'a> {
     /// beyond its reach horizontally.
     fn leg_reaches(&self, inputs: &LoopInputs, t: usize, w: &Vector3<f64>) -> [Option<f64>; 2] {
         Side::BOTH.map(|side| {
-            waist_z_for_knee_bend(
+            max_waist_z(
                 self.model,
                 side,
                 [w.x, w.y],
                 &inputs.waist_rot[t],
                 &inputs.feet[t][side.index()],
-                0.0,
             )
         })
     }
@@ -600,7 +599,12 @@ impl<'a> StraightLegHooks<'a> {
                     if let Some(f) = synthetic {
                         return Some(f(&p, stance_reach));
                     }
-                    let posture = self.posture(&p, feet, &seed).ok()?;
+                    // The centre is the posture the loop solved (no IK).
+                    let posture = if dx == 0.0 && dz == 0.0 {
+                        self.solved_posture(state, t)
+                    } else {
+                        self.posture(&p, feet, &seed).ok()?
+                    };
                     self.index(which, &posture, t, support, zmp_ref)
                 });
                 dx = bx;
@@ -657,9 +661,9 @@ impl<'a> StraightLegHooks<'a> {
         let mut frames = [Isometry3::identity(); 6];
         for side in Side::BOTH {
             let s = side.index();
-            let sol = solve_leg(self.model, side, waist, &feet[s], &seed[s])?;
+            let sol = solve_leg_trig(self.model, side, waist, &feet[s], &seed[s])?;
             straight[s] = sol.knee_straight;
-            bs.leg_poses(side, waist, &sol.q, &mut frames);
+            bs.leg_poses_trig(side, waist, &sol.trig, &mut frames);
             for k in 0..6 {
                 let body = &bs.bodies[1 + 6 * s + k];
                 let c = frames[k].transform_point(&body.com.into()).coords;

@@ -11,7 +11,7 @@
 
 use super::model::{JointKind, LegChain, LegIkSolution, Model, Side};
 use crate::gait::output::PlanError;
-use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Unit, UnitQuaternion, Vector3};
 
 /// World position of the leg's hip joint centre.
 pub fn hip_position(leg: &LegChain, waist: &Isometry3<f64>) -> Vector3<f64> {
@@ -27,7 +27,81 @@ pub fn knee_bend(l1: f64, l2: f64, l: f64) -> (f64, bool) {
     (std::f64::consts::PI - c.clamp(-1.0, 1.0).acos(), straight)
 }
 
-/// Analytic 6-DOF leg IK for a leg with `analytic_ik == true`.
+/// Analytic 6-DOF leg IK for a leg with `analytic_ik == true`: the joint values of
+/// [`leg_ik_trig`], `atan2(sin, cos)` of each.
+pub fn leg_ik(
+    model: &Model,
+    side: Side,
+    waist: &Isometry3<f64>,
+    ankle: &Isometry3<f64>,
+) -> LegIkSolution {
+    let sol = leg_ik_trig(model, side, waist, ankle);
+    LegIkSolution {
+        q: sol.trig.angles(),
+        knee_straight: sol.knee_straight,
+        hip_ankle_distance: sol.hip_ankle_distance,
+    }
+}
+
+/// Cosines and sines of a leg's six model joint values (model convention: canonical
+/// angle times `axis_sign`), in `leg.q_indices` order. The hot loops pass a leg's
+/// posture in this form from the analytic IK to [`BodySet::leg_poses_trig`], which
+/// needs only these: no `atan2` to form the angles and no `sin_cos` to undo it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointTrig {
+    pub cos: [f64; 6],
+    pub sin: [f64; 6],
+}
+
+impl JointTrig {
+    /// The cosines and sines of joint values `q`, rad.
+    pub fn of(q: &[f64; 6]) -> Self {
+        let mut t = JointTrig {
+            cos: [1.0; 6],
+            sin: [0.0; 6],
+        };
+        for k in 0..6 {
+            (t.sin[k], t.cos[k]) = q[k].sin_cos();
+        }
+        t
+    }
+
+    /// The joint values, rad, in (-pi, pi].
+    pub fn angles(&self) -> [f64; 6] {
+        std::array::from_fn(|k| self.sin[k].atan2(self.cos[k]))
+    }
+
+    /// The rotation by joint `k`'s value q about the unit `axis`: the quaternion
+    /// (cos(q/2), axis sin(q/2)) by the half-angle formulas, q in (-pi, pi] so that
+    /// cos(q/2) >= 0. Of the two half-angle terms the one at least sqrt(1/2) comes from
+    /// its square root (cos(q/2) = sqrt((1 + cos q) / 2) where cos q >= 0, sin(q/2) =
+    /// sign(sin q) sqrt((1 - cos q) / 2) elsewhere) and the other from sin q = 2
+    /// sin(q/2) cos(q/2), so both keep full precision at every angle.
+    #[inline]
+    pub fn joint_rotation(&self, k: usize, axis: &Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
+        let (c, s) = (self.cos[k], self.sin[k]);
+        let (w, v) = if c >= 0.0 {
+            let w = (0.5 * (1.0 + c)).sqrt();
+            (w, s / (2.0 * w))
+        } else {
+            let v = (0.5 * (1.0 - c)).sqrt().copysign(s);
+            (s / (2.0 * v), v)
+        };
+        UnitQuaternion::new_unchecked(Quaternion::from_parts(w, axis.into_inner() * v))
+    }
+}
+
+/// A leg IK solution as [`JointTrig`]: what the hot loops need of a posture.
+#[derive(Clone, Copy, Debug)]
+pub struct LegTrigSolution {
+    pub trig: JointTrig,
+    /// As [`LegIkSolution::knee_straight`].
+    pub knee_straight: bool,
+    /// As [`LegIkSolution::hip_ankle_distance`], m.
+    pub hip_ankle_distance: f64,
+}
+
+/// The analytic 6-DOF leg IK as the cosines and sines of the joint values.
 ///
 /// With r the hip centre in the ankle frame and l = |r|: knee bend q4 by Eq. 20/21;
 /// ankle roll q6 = atan2(r_y, r_z); ankle pitch q5 = beta - q4 - gamma with beta =
@@ -36,17 +110,16 @@ pub fn knee_bend(l1: f64, l2: f64, l: f64) -> (f64, bool) {
 /// R_waist^T R_ankle Rx(-q6) Ry(-(q4 + q5)) gives q1 = atan2(-M01, M11), q2 =
 /// atan2(M21, cos q2) with cos q2 = hypot(M01, M11), q3 = atan2(-M20, M22).
 ///
-/// The planner's hot loops call this for every posture, so the sines and cosines of
-/// q4, q6 and q4 + q5 = beta - gamma come from the vectors whose angles they are, not
-/// from a sincos of the angle, and only the five entries of M that the angles need
-/// are formed (the same solution as the rotation product to rounding; a unit test
+/// Every cosine and sine comes from the vectors whose angles they are (no `atan2`,
+/// `acos` or `sin_cos`), and only the five entries of M that the angles need are
+/// formed (the same solution as the rotation product to rounding; a unit test
 /// compares the two).
-pub fn leg_ik(
+pub fn leg_ik_trig(
     model: &Model,
     side: Side,
     waist: &Isometry3<f64>,
     ankle: &Isometry3<f64>,
-) -> LegIkSolution {
+) -> LegTrigSolution {
     let leg = model.leg(side);
     let (l1, l2) = (leg.thigh, leg.shank);
     let hip = hip_position(leg, waist);
@@ -54,24 +127,23 @@ pub fn leg_ik(
         .rotation
         .inverse_transform_vector(&(hip - ankle.translation.vector));
     let l = r.norm();
-    let (q4, knee_straight) = knee_bend(l1, l2, l);
-    // cos q4 = -c and sin q4 = sqrt((1 - c)(1 + c)) for the clamped cosine c of Eq. 20
-    // (the product form keeps its precision near the straight knee, c -> -1).
-    let c = ((l1 * l1 + l2 * l2 - l * l) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+    // Eq. 20 and 21: the cosine c of the angle between thigh and shank, clamped (beyond
+    // reach, c < -1, the knee is straight). cos q4 = -c and sin q4 = sqrt((1 - c)(1 +
+    // c)) (the product form keeps its precision near the straight knee, c -> -1).
+    let c_raw = (l1 * l1 + l2 * l2 - l * l) / (2.0 * l1 * l2);
+    let knee_straight = c_raw <= -1.0;
+    let c = c_raw.clamp(-1.0, 1.0);
     let (s4, c4) = (((1.0 - c) * (1.0 + c)).sqrt(), -c);
     let (bx, by) = (l1 + l2 * c4, l2 * s4);
-    let beta = by.atan2(bx);
-    let q6 = r.y.atan2(r.z);
     let h = (r.y * r.y + r.z * r.z).sqrt();
     let ryz = r.z.signum() * h;
-    let gamma = r.x.atan2(ryz);
-    let q5 = beta - q4 - gamma;
-    // Rx(-q6): cos q6 = r_z / h, sin q6 = r_y / h.
-    let (cx, sx) = if h > 0.0 {
-        (r.z / h, -r.y / h)
+    // q6: cos q6 = r_z / h, sin q6 = r_y / h; Rx(-q6) takes (cos q6, -sin q6).
+    let (c6, s6) = if h > 0.0 {
+        (r.z / h, r.y / h)
     } else {
         (1.0, 0.0)
     };
+    let (cx, sx) = (c6, -s6);
     // Ry(gamma - beta) from the unit vectors of beta and gamma.
     let (cy, sy) = {
         let nb = (bx * bx + by * by).sqrt();
@@ -81,10 +153,13 @@ pub fn leg_ik(
             let (cg, sg) = (ryz / ng, r.x / ng);
             (cb * cg + sb * sg, cb * sg - sb * cg)
         } else {
-            let (s, c) = (gamma - beta).sin_cos();
+            let (s, c) = (r.x.atan2(ryz) - by.atan2(bx)).sin_cos();
             (c, s)
         }
     };
+    // q5 = (q4 + q5) - q4, with q4 + q5 = beta - gamma: cos = cy, sin = -sy.
+    let (c45, s45) = (cy, -sy);
+    let (c5, s5) = (c45 * c4 + s45 * s4, s45 * c4 - c45 * s4);
     // P = R_waist^T R_ankle; Q = P Rx(-q6); M = Q Ry(gamma - beta), of which only
     // column 1 (= Q's) and M20, M22 are needed.
     let p = (waist.rotation.inverse() * ankle.rotation).to_rotation_matrix();
@@ -94,17 +169,21 @@ pub fn leg_ik(
     let q22 = p[(2, 2)] * cx - p[(2, 1)] * sx;
     let m20 = p[(2, 0)] * cy - q22 * sy;
     let m22 = p[(2, 0)] * sy + q22 * cy;
-    let q1 = (-m01).atan2(m11);
-    let q2 = m21.atan2((m01 * m01 + m11 * m11).sqrt());
-    let q3 = (-m20).atan2(m22);
-    leg_solution(leg, [q1, q2, q3, q4, q5, q6], knee_straight, l)
-}
-
-/// The model joint values of canonical leg angles (the axis signs of [`LegChain`]
-/// folded in), with the knee's Eq. 21 clamp and the hip-ankle distance l, m.
-fn leg_solution(leg: &LegChain, canonical: [f64; 6], knee_straight: bool, l: f64) -> LegIkSolution {
-    LegIkSolution {
-        q: std::array::from_fn(|k| leg.axis_sign[k] * canonical[k]),
+    // The unit vector of atan2(y, x), (1, 0) for atan2(0, 0) = 0.
+    let unit = |y: f64, x: f64| {
+        let n = (x * x + y * y).sqrt();
+        if n > 0.0 { (x / n, y / n) } else { (1.0, 0.0) }
+    };
+    let (c1, s1) = unit(-m01, m11);
+    let (c2, s2) = unit(m21, (m01 * m01 + m11 * m11).sqrt());
+    let (c3, s3) = unit(-m20, m22);
+    let canonical = [(c1, s1), (c2, s2), (c3, s3), (c4, s4), (c5, s5), (c6, s6)];
+    // The model's axis signs: cos(sign q) = cos q, sin(sign q) = sign sin q.
+    LegTrigSolution {
+        trig: JointTrig {
+            cos: std::array::from_fn(|k| canonical[k].0),
+            sin: std::array::from_fn(|k| leg.axis_sign[k] * canonical[k].1),
+        },
         knee_straight,
         hip_ankle_distance: l,
     }
@@ -139,6 +218,26 @@ pub fn solve_leg(
         )));
     }
     Ok(sol)
+}
+
+/// [`solve_leg`] as cosines and sines: the analytic solver's own (no angles formed),
+/// or those of the numeric solution.
+pub fn solve_leg_trig(
+    model: &Model,
+    side: Side,
+    waist: &Isometry3<f64>,
+    ankle: &Isometry3<f64>,
+    seed: &[f64; 6],
+) -> Result<LegTrigSolution, PlanError> {
+    if model.leg(side).analytic_ik {
+        return Ok(leg_ik_trig(model, side, waist, ankle));
+    }
+    let sol = solve_leg(model, side, waist, ankle, seed)?;
+    Ok(LegTrigSolution {
+        trig: JointTrig::of(&sol.q),
+        knee_straight: sol.knee_straight,
+        hip_ankle_distance: sol.hip_ankle_distance,
+    })
 }
 
 /// How far a numeric leg IK solution may miss the commanded foot pose, m and rad.
@@ -398,12 +497,41 @@ impl BodySet {
         q: &[f64; 6],
         out: &mut [Isometry3<f64>; 6],
     ) {
+        self.chain_poses(
+            side,
+            waist,
+            |k, axis| UnitQuaternion::from_axis_angle(axis, q[k]),
+            out,
+        );
+    }
+
+    /// [`Self::leg_poses`] from the cosines and sines of the joint values.
+    #[inline]
+    pub fn leg_poses_trig(
+        &self,
+        side: Side,
+        waist: &Isometry3<f64>,
+        trig: &JointTrig,
+        out: &mut [Isometry3<f64>; 6],
+    ) {
+        self.chain_poses(side, waist, |k, axis| trig.joint_rotation(k, axis), out);
+    }
+
+    /// The carriers' world poses with `joint(k, axis)` the rotation of joint k.
+    #[inline]
+    fn chain_poses(
+        &self,
+        side: Side,
+        waist: &Isometry3<f64>,
+        joint: impl Fn(usize, &Unit<Vector3<f64>>) -> UnitQuaternion<f64>,
+        out: &mut [Isometry3<f64>; 6],
+    ) {
         let s = side.index();
         let mut frame = *waist;
         for k in 0..6 {
             let step = self.steps[s][k];
             let pre = &self.pre[s][k];
-            let joint = UnitQuaternion::from_axis_angle(&self.axis[s][k], q[k]);
+            let joint = joint(k, &self.axis[s][k]);
             let moved = if step.pre_is_translation {
                 Isometry3::from_parts(
                     (frame.translation.vector
@@ -478,6 +606,21 @@ mod tests {
         leg_solution(leg, [q1, q2, q3, q4, q5, q6], knee_straight, l)
     }
 
+    /// The model joint values of canonical leg angles (the axis signs of [`LegChain`]
+    /// folded in), with the knee's Eq. 21 clamp and the hip-ankle distance l, m.
+    fn leg_solution(
+        leg: &LegChain,
+        canonical: [f64; 6],
+        knee_straight: bool,
+        l: f64,
+    ) -> LegIkSolution {
+        LegIkSolution {
+            q: std::array::from_fn(|k| leg.axis_sign[k] * canonical[k]),
+            knee_straight,
+            hip_ankle_distance: l,
+        }
+    }
+
     fn apply(model: &Model, q: &mut [f64], side: Side, sol: &LegIkSolution) {
         for k in 0..6 {
             q[model.leg(side).q_indices[k]] = sol.q[k];
@@ -532,6 +675,97 @@ mod tests {
             "the cases must include straight knees, got {straight}"
         );
         assert!(worst < 1e-12, "largest joint difference {worst:e} rad");
+    }
+
+    /// The half-angle quaternion of [`JointTrig::joint_rotation`] is the rotation of
+    /// the angle: within 1e-15 rad of `from_axis_angle` and unit to 1e-15 over (-pi,
+    /// pi], tiny angles and angles near pi included.
+    #[test]
+    fn joint_rotation_from_cos_and_sin_is_the_rotation_of_the_angle() {
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let axis = Unit::new_unchecked(axis);
+        let mut angles: Vec<f64> = (0..2000)
+            .map(|i| {
+                -std::f64::consts::PI
+                    + 1e-3
+                    + i as f64 * (2.0 * std::f64::consts::PI - 1e-3) / 1999.0
+            })
+            .collect();
+        angles.extend([
+            0.0,
+            1e-12,
+            -1e-9,
+            3e-7,
+            std::f64::consts::PI,
+            std::f64::consts::PI - 1e-8,
+        ]);
+        for q in angles {
+            let mut v = [0.0; 6];
+            v[2] = q;
+            let r = JointTrig::of(&v).joint_rotation(2, &axis);
+            let e = UnitQuaternion::from_axis_angle(&axis, q);
+            let d = r.angle_to(&e);
+            assert!(d <= 1e-15, "q = {q}: {d:e} rad apart");
+            assert!(
+                (r.into_inner().norm() - 1.0).abs() < 1e-15,
+                "q = {q}: not unit"
+            );
+        }
+    }
+
+    /// The hot loops' path, [`leg_ik_trig`] into [`BodySet::leg_poses_trig`], gives the
+    /// frames of [`leg_ik`]'s angles through [`BodySet::leg_poses`] to rounding (1e-14
+    /// m and rad), knees beyond reach included.
+    #[test]
+    fn leg_poses_from_the_ik_trig_are_the_poses_of_its_angles() {
+        let m = hoap1::model();
+        let bs = BodySet::new(&m).unwrap();
+        let l = m.leg(Side::Left).length();
+        let (mut worst_m, mut worst_rad, mut straight) = (0.0f64, 0.0f64, 0);
+        for i in 0..5_000 {
+            let t = i as f64;
+            let waist = Isometry3::from_parts(
+                Translation3::new(
+                    0.04 * (0.37 * t).sin(),
+                    0.03 * (0.91 * t).cos(),
+                    0.7 * l + 0.6 * l * (0.13 * t).sin().abs(),
+                ),
+                rpy(
+                    0.2 * (0.7 * t).sin(),
+                    0.3 * (0.29 * t).cos(),
+                    0.6 * (0.11 * t).sin(),
+                ),
+            );
+            for side in Side::BOTH {
+                let y = if side == Side::Left { 0.04 } else { -0.04 };
+                let ankle = ankle_pose(
+                    &m,
+                    [0.15 * l * (0.53 * t).cos(), y],
+                    0.2 * l * (0.17 * t).sin().abs(),
+                    0.4 * (0.41 * t).cos(),
+                );
+                let trig = leg_ik_trig(&m, side, &waist, &ankle);
+                let angles = leg_ik(&m, side, &waist, &ankle);
+                assert_eq!(trig.knee_straight, angles.knee_straight);
+                straight += usize::from(trig.knee_straight);
+                let (mut a, mut b) = ([Isometry3::identity(); 6], [Isometry3::identity(); 6]);
+                bs.leg_poses_trig(side, &waist, &trig.trig, &mut a);
+                bs.leg_poses(side, &waist, &angles.q, &mut b);
+                for k in 0..6 {
+                    worst_m =
+                        worst_m.max((a[k].translation.vector - b[k].translation.vector).norm());
+                    worst_rad = worst_rad.max(a[k].rotation.angle_to(&b[k].rotation));
+                }
+            }
+        }
+        assert!(
+            straight > 10,
+            "the cases must include straight knees, got {straight}"
+        );
+        assert!(
+            worst_m < 1e-14 && worst_rad < 1e-14,
+            "{worst_m:e} m, {worst_rad:e} rad"
+        );
     }
 
     #[test]
