@@ -223,13 +223,13 @@ pub struct PlanOptions {
     /// ZMP travel around the sole centre in single support, m (default 0.01).
     pub zmp_sweep: Option<f64>,
     /// Radius of the Delta P_min search circle, the initial per-sample step, m
-    /// (default 0.002). `height_search: index` only.
+    /// (default 0.01 L, L the leg length: 0.002 on hoap1). `height_search: index` only.
     pub circle_radius: Option<f64>,
-    /// Delta H, initial waist lowering where the knee is straight, m (default 0.001).
-    /// `height_search: index` only.
+    /// Delta H, initial waist lowering where the knee is straight, m (default 0.005 L,
+    /// L the leg length: 0.001 on hoap1). `height_search: index` only.
     pub delta_h: Option<f64>,
-    /// e_th, ZMP error that lowers a straight-kneed waist, m (default 0.002).
-    /// `height_search: index` only.
+    /// e_th, ZMP error that lowers a straight-kneed waist, m (default 0.01 L, L the leg
+    /// length: 0.002 on hoap1). `height_search: index` only.
     pub zmp_error_threshold: Option<f64>,
     /// k of Eq. 19 for the waist height field (default 1.0). `height_search: index`
     /// only.
@@ -263,9 +263,28 @@ pub mod defaults {
     pub const SETTLE_S: f64 = 1.0;
     pub const RAMP_S: f64 = 0.0;
     pub const ZMP_SWEEP: f64 = 0.01;
+    /// The index search's lengths (`circle_radius`, `delta_h`,
+    /// `zmp_error_threshold`) are these for a robot whose shorter leg is
+    /// [`SEARCH_LEG_LENGTH`] long (hoap1, where they were fitted) and scale with the
+    /// leg length elsewhere ([`search_length`]).
     pub const CIRCLE_RADIUS: f64 = 0.002;
     pub const DELTA_H: f64 = 0.001;
     pub const ZMP_ERROR_THRESHOLD: f64 = 0.002;
+    /// Leg length (thigh + shank) at which the search lengths take the values above, m.
+    pub const SEARCH_LEG_LENGTH: f64 = 0.2;
+
+    /// A search length's default for `model`: `at_hoap1` times the model's shorter
+    /// leg length over [`SEARCH_LEG_LENGTH`] (TALOS's ZMP errors, like its steps, are
+    /// larger: at hoap1's 2 mm e_th its -Delta H kept acting and the index search did
+    /// not converge in 100 iterations).
+    pub fn search_length(at_hoap1: f64, model: &crate::gait::robot::model::Model) -> f64 {
+        use crate::gait::robot::model::Side;
+        let l = model
+            .leg(Side::Left)
+            .length()
+            .min(model.leg(Side::Right).length());
+        at_hoap1 * (l / SEARCH_LEG_LENGTH)
+    }
     pub const HEIGHT_SMOOTHING_K: f64 = 1.0;
 }
 
@@ -456,13 +475,18 @@ fn resolve_options(c: &mut Checker, method: Method, o: &PlanOptions, model: &Mod
         "m (half the sole length)",
     );
     let index_search = check_height_search(c, method, o);
-    let circle_radius = o.circle_radius.unwrap_or(defaults::CIRCLE_RADIUS);
+    let search_length = |at_hoap1: f64| defaults::search_length(at_hoap1, model);
+    let circle_radius = o
+        .circle_radius
+        .unwrap_or_else(|| search_length(defaults::CIRCLE_RADIUS));
     c.positive("options.circle_radius", circle_radius, 0.05, "m");
-    let delta_h = o.delta_h.unwrap_or(defaults::DELTA_H);
+    let delta_h = o
+        .delta_h
+        .unwrap_or_else(|| search_length(defaults::DELTA_H));
     c.positive("options.delta_h", delta_h, 0.05, "m");
     let zmp_error_threshold = o
         .zmp_error_threshold
-        .unwrap_or(defaults::ZMP_ERROR_THRESHOLD);
+        .unwrap_or_else(|| search_length(defaults::ZMP_ERROR_THRESHOLD));
     c.positive("options.zmp_error_threshold", zmp_error_threshold, 0.1, "m");
     let height_smoothing_k = o.height_smoothing_k.unwrap_or(defaults::HEIGHT_SMOOTHING_K);
     c.range(

@@ -133,14 +133,30 @@ fn talos_walks_straight_legged_on_less_energy_than_its_baseline() {
     let out =
         straight_leg(&model, file, TestGait::Default).unwrap_or_else(|e| panic!("{file}: {e}"));
     assert_walks_straight_legged(file, &model, &out);
+    // The index search makes TALOS's plan with the search lengths scaled by its leg
+    // (at hoap1's e_th of 2 mm its -Delta H kept re-exciting the x/y loop, the search
+    // did not settle in 100 iterations and the running minimum at h = 2 made the plan).
+    let spec = {
+        let mut r = crate::request::PlanRequest::default_request();
+        r.robot = Some(model.name.clone());
+        r.resolve(&model).unwrap()
+    };
+    let l = model.leg(crate::gait::robot::model::Side::Left).length();
+    let e_th = spec.options.zmp_error_threshold.unwrap();
+    assert!(
+        (e_th - 0.002 * l / 0.2).abs() < 1e-12,
+        "{file}: e_th {e_th} m, L {l} m"
+    );
+    assert_eq!(
+        out.metrics.height_search.as_deref(),
+        Some("index"),
+        "{file}"
+    );
     assert_reports_its_height_search(file, &out);
 }
 
 /// A plan of the default `height_search: index` says what made it: `index` with the
-/// search's stationarity, or a fallback `reach:<envelope>` without it (TALOS on its
-/// default gait today: the search's -Delta H keeps re-exciting the x/y loop and it
-/// does not settle within the request's iteration budget, so the running minimum at h = 2
-/// makes the plan).
+/// search's stationarity, or a fallback `reach:<envelope>` without it.
 fn assert_reports_its_height_search(file: &str, out: &PlanOutput) {
     let m = &out.metrics;
     match m.height_search.as_deref() {
