@@ -1409,9 +1409,9 @@ pub fn plan_straight_leg_with(
 /// within its bounds ([`check_knee_bounds`]) and every joint within its limits, and,
 /// but for the last way, keeps the search's straight spells per cycle (up to 2):
 /// 1. the smooth waist with the blend following the crossings (the smoothest knees
-///    and the least energy on hoap1 and OP3);
-/// 2. the knee limiter's passes (TALOS, where the first keeps 1.3 spells a cycle of
-///    the search's 2.2);
+///    and the least energy on hoap1, OP3 and TALOS);
+/// 2. the knee limiter's passes (TALOS with `height_search: reach`, where the first
+///    keeps fewer spells than the search's 2.2 a cycle);
 /// 3. the smooth waist with a constant blend (short gaits, where neither settles; it
 ///    may cost spells: hoap1's 4-step 1 s gait keeps 1.0 a cycle of 2.0).
 ///
