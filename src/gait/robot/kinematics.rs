@@ -633,10 +633,34 @@ mod tests {
     #[test]
     fn leg_ik_agrees_with_the_rotation_product() {
         let m = hoap1::model();
-        let l = m.leg(Side::Left).length();
         let mut worst = 0.0f64;
         let mut straight = 0;
-        for i in 0..20_000 {
+        for (side, waist, ankle) in workspace_cases(&m, 20_000) {
+            let a = leg_ik(&m, side, &waist, &ankle);
+            let b = leg_ik_by_rotations(&m, side, &waist, &ankle);
+            assert_eq!(a.knee_straight, b.knee_straight);
+            straight += usize::from(a.knee_straight);
+            for k in 0..6 {
+                worst = worst.max((a.q[k] - b.q[k]).abs());
+            }
+        }
+        eprintln!(
+            "{straight} straight knees of 40000 solves; largest joint difference {worst:e} rad"
+        );
+        assert!(
+            straight > 100,
+            "the cases must include straight knees, got {straight}"
+        );
+        assert!(worst < 1e-12, "largest joint difference {worst:e} rad");
+    }
+
+    /// Leg IK cases over waists that pitch, roll and turn and feet across the
+    /// workspace, knees from folded to beyond reach (Eq. 21): `count` waists, each
+    /// with both legs' ankles.
+    fn workspace_cases(m: &Model, count: usize) -> Vec<(Side, Isometry3<f64>, Isometry3<f64>)> {
+        let l = m.leg(Side::Left).length();
+        let mut cases = Vec::with_capacity(2 * count);
+        for i in 0..count {
             let t = i as f64;
             let waist = Isometry3::from_parts(
                 Translation3::new(
@@ -653,28 +677,15 @@ mod tests {
             for side in Side::BOTH {
                 let y = if side == Side::Left { 0.04 } else { -0.04 };
                 let ankle = ankle_pose(
-                    &m,
+                    m,
                     [0.15 * l * (0.53 * t).cos(), y],
                     0.2 * l * (0.17 * t).sin().abs(),
                     0.5 * (0.41 * t).cos(),
                 );
-                let a = leg_ik(&m, side, &waist, &ankle);
-                let b = leg_ik_by_rotations(&m, side, &waist, &ankle);
-                assert_eq!(a.knee_straight, b.knee_straight);
-                straight += usize::from(a.knee_straight);
-                for k in 0..6 {
-                    worst = worst.max((a.q[k] - b.q[k]).abs());
-                }
+                cases.push((side, waist, ankle));
             }
         }
-        eprintln!(
-            "{straight} straight knees of 40000 solves; largest joint difference {worst:e} rad"
-        );
-        assert!(
-            straight > 100,
-            "the cases must include straight knees, got {straight}"
-        );
-        assert!(worst < 1e-12, "largest joint difference {worst:e} rad");
+        cases
     }
 
     /// The half-angle quaternion of [`JointTrig::joint_rotation`] is the rotation of
@@ -720,42 +731,18 @@ mod tests {
     fn leg_poses_from_the_ik_trig_are_the_poses_of_its_angles() {
         let m = hoap1::model();
         let bs = BodySet::new(&m).unwrap();
-        let l = m.leg(Side::Left).length();
         let (mut worst_m, mut worst_rad, mut straight) = (0.0f64, 0.0f64, 0);
-        for i in 0..5_000 {
-            let t = i as f64;
-            let waist = Isometry3::from_parts(
-                Translation3::new(
-                    0.04 * (0.37 * t).sin(),
-                    0.03 * (0.91 * t).cos(),
-                    0.7 * l + 0.6 * l * (0.13 * t).sin().abs(),
-                ),
-                rpy(
-                    0.2 * (0.7 * t).sin(),
-                    0.3 * (0.29 * t).cos(),
-                    0.6 * (0.11 * t).sin(),
-                ),
-            );
-            for side in Side::BOTH {
-                let y = if side == Side::Left { 0.04 } else { -0.04 };
-                let ankle = ankle_pose(
-                    &m,
-                    [0.15 * l * (0.53 * t).cos(), y],
-                    0.2 * l * (0.17 * t).sin().abs(),
-                    0.4 * (0.41 * t).cos(),
-                );
-                let trig = leg_ik_trig(&m, side, &waist, &ankle);
-                let angles = leg_ik(&m, side, &waist, &ankle);
-                assert_eq!(trig.knee_straight, angles.knee_straight);
-                straight += usize::from(trig.knee_straight);
-                let (mut a, mut b) = ([Isometry3::identity(); 6], [Isometry3::identity(); 6]);
-                bs.leg_poses_trig(side, &waist, &trig.trig, &mut a);
-                bs.leg_poses(side, &waist, &angles.q, &mut b);
-                for k in 0..6 {
-                    worst_m =
-                        worst_m.max((a[k].translation.vector - b[k].translation.vector).norm());
-                    worst_rad = worst_rad.max(a[k].rotation.angle_to(&b[k].rotation));
-                }
+        for (side, waist, ankle) in workspace_cases(&m, 5_000) {
+            let trig = leg_ik_trig(&m, side, &waist, &ankle);
+            let angles = leg_ik(&m, side, &waist, &ankle);
+            assert_eq!(trig.knee_straight, angles.knee_straight);
+            straight += usize::from(trig.knee_straight);
+            let (mut a, mut b) = ([Isometry3::identity(); 6], [Isometry3::identity(); 6]);
+            bs.leg_poses_trig(side, &waist, &trig.trig, &mut a);
+            bs.leg_poses(side, &waist, &angles.q, &mut b);
+            for k in 0..6 {
+                worst_m = worst_m.max((a[k].translation.vector - b[k].translation.vector).norm());
+                worst_rad = worst_rad.max(a[k].rotation.angle_to(&b[k].rotation));
             }
         }
         assert!(
