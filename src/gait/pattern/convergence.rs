@@ -501,7 +501,7 @@ impl WaistSolver {
         let feet = &inputs.feet[0];
         let rot = inputs.waist_rot[0];
         let mut q = [[0.0; 6]; 2];
-        let mut trig = [JointTrig::of(&[0.0; 6]); 2];
+        let mut trig = [JointTrig::ZERO; 2];
         let mut st = [false; 2];
         let mut d = [0.0; 2];
         let mut poses = [BodyPose::default(); NBODIES];
@@ -581,7 +581,7 @@ fn kinematics_pass(
             state.q_leg[t] = state.q_leg[t - 1];
         }
         let poses = &mut state.poses[t * NBODIES..(t + 1) * NBODIES];
-        let mut trig = [JointTrig::of(&[0.0; 6]); 2];
+        let mut trig = [JointTrig::ZERO; 2];
         let mut done = false;
         let mut last_clamped = false;
         let mut residual = f64::INFINITY;

@@ -18,15 +18,6 @@ pub fn hip_position(leg: &LegChain, waist: &Isometry3<f64>) -> Vector3<f64> {
     waist.transform_point(&leg.hip_in_base.into()).coords
 }
 
-/// Knee bend of Eq. 20 with DESIGN 1's convention: `pi - acos(clamp((L1^2 + L2^2 -
-/// l^2) / (2 L1 L2), -1, 1))`; 0 = straight. Returns (bend, clamp active).
-pub fn knee_bend(l1: f64, l2: f64, l: f64) -> (f64, bool) {
-    let c = (l1 * l1 + l2 * l2 - l * l) / (2.0 * l1 * l2);
-    // Eq. 21: beyond reach (c < -1) the knee is straight.
-    let straight = c <= -1.0;
-    (std::f64::consts::PI - c.clamp(-1.0, 1.0).acos(), straight)
-}
-
 /// Analytic 6-DOF leg IK for a leg with `analytic_ik == true`: the joint values of
 /// [`leg_ik_trig`], `atan2(sin, cos)` of each.
 pub fn leg_ik(
@@ -54,12 +45,15 @@ pub struct JointTrig {
 }
 
 impl JointTrig {
+    /// All six joint values 0.
+    pub const ZERO: JointTrig = JointTrig {
+        cos: [1.0; 6],
+        sin: [0.0; 6],
+    };
+
     /// The cosines and sines of joint values `q`, rad.
     pub fn of(q: &[f64; 6]) -> Self {
-        let mut t = JointTrig {
-            cos: [1.0; 6],
-            sin: [0.0; 6],
-        };
+        let mut t = JointTrig::ZERO;
         for k in 0..6 {
             (t.sin[k], t.cos[k]) = q[k].sin_cos();
         }
@@ -604,6 +598,15 @@ mod tests {
         let q2 = m[(2, 1)].atan2(-m[(0, 1)] * s1 + m[(1, 1)] * c1);
         let q3 = (-m[(2, 0)]).atan2(m[(2, 2)]);
         leg_solution(leg, [q1, q2, q3, q4, q5, q6], knee_straight, l)
+    }
+
+    /// Knee bend of Eq. 20 with DESIGN 1's convention: `pi - acos(clamp((L1^2 + L2^2 -
+    /// l^2) / (2 L1 L2), -1, 1))`; 0 = straight. Returns (bend, clamp active).
+    fn knee_bend(l1: f64, l2: f64, l: f64) -> (f64, bool) {
+        let c = (l1 * l1 + l2 * l2 - l * l) / (2.0 * l1 * l2);
+        // Eq. 21: beyond reach (c < -1) the knee is straight.
+        let straight = c <= -1.0;
+        (std::f64::consts::PI - c.clamp(-1.0, 1.0).acos(), straight)
     }
 
     /// The model joint values of canonical leg angles (the axis signs of [`LegChain`]
