@@ -291,3 +291,57 @@ fn a_tight_tolerance_converges_by_the_index_search() {
     let last = out.iterations.last().unwrap();
     assert!(last.correction_sum_m < 2e-5, "{}", last.correction_sum_m);
 }
+
+/// `metrics.height_clamp_share` is what its doc says: the share of samples whose waist
+/// is within twice the height margin of the stance legs' Eq. 21 reach at the last
+/// iteration, recomputed here from the search's plan (waist and ankles of each
+/// sample; the last iteration moved them by less than the loop's tolerance, so only
+/// samples that close to the threshold may count differently). Not every sample: the
+/// opening rounds the double-support peak and the waist comes down before each
+/// touch-down, so about a quarter of the samples sit below the clamp (0.756 on this
+/// request).
+#[test]
+fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
+    use crate::gait::robot::kinematics::max_waist_z;
+    use crate::gait::tuning::TUNING;
+    use nalgebra::{Translation3, UnitQuaternion};
+    let (m, spec) = hoap1_spec(|_| {});
+    let probe = SearchProbe {
+        skip_knee_shaping: true,
+        ..Default::default()
+    };
+    let out = plan_straight_leg_with(&m, &spec, &mut |_| true, probe).unwrap();
+    assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
+    let reported = out.metrics.height_clamp_share.unwrap();
+    let pose = |p: &[f64; 6]| {
+        Isometry3::from_parts(
+            Translation3::new(p[0], p[1], p[2]),
+            UnitQuaternion::from_euler_angles(p[3], p[4], p[5]),
+        )
+    };
+    let samples = &out.trajectory.samples;
+    let at_clamp = samples
+        .iter()
+        .filter(|s| {
+            let rotation = pose(&s.waist).rotation;
+            let reach = Side::BOTH
+                .iter()
+                .filter(|&&side| s.support.is_stance(side))
+                .filter_map(|&side| {
+                    let ankle = match side {
+                        Side::Left => pose(&s.feet.left),
+                        Side::Right => pose(&s.feet.right),
+                    };
+                    max_waist_z(&m, side, [s.waist[0], s.waist[1]], &rotation, &ankle)
+                })
+                .fold(f64::INFINITY, f64::min);
+            s.waist[2] >= reach - 2.0 * TUNING.height_margin
+        })
+        .count();
+    let share = at_clamp as f64 / samples.len() as f64;
+    assert!(
+        (share - reported).abs() < 2e-3,
+        "reported {reported}, recomputed {share}"
+    );
+    assert!(reported > 0.5 && reported < 0.95, "{reported}");
+}

@@ -266,7 +266,8 @@ pub type SyntheticIndex = fn(&Isometry3<f64>, f64) -> f64;
 pub struct SearchReport {
     /// Largest per-sample step still acting, m (0 when stationary).
     pub step_max_m: f64,
-    /// Share of stance samples where the reach cap (Eq. 21, every leg) set the height.
+    /// Share of samples (every one has a stance leg) at the Eq. 21 clamp: the waist
+    /// within twice the height margin of the stance legs' reach.
     pub clamp_share: f64,
     /// DESIGN 1.4 stationarity.
     pub stationary: bool,
@@ -390,8 +391,9 @@ struct IndexSearch {
     step: Vec<f64>,
     /// Last nonzero sign of each sample's field (-1, 1; 0 before any or after a flip).
     sign: Vec<i8>,
-    /// Whether the reach cap (not the field) set each sample's height at the last
-    /// iteration.
+    /// Whether the reach cap or its envelope, not the field, set each sample's height
+    /// at the last iteration (the envelope's height differs from what the field
+    /// asked for, either way); such a sample is held at its bound from then on.
     capped: Vec<bool>,
     /// The field's sign before Rprop at the last iteration (0: the current point is
     /// the best on the circle, or nothing acts).
@@ -411,6 +413,9 @@ struct IndexSearch {
     low_smoothed: Vec<f64>,
     /// Whether -Delta H may act at this iteration (the x/y loop has settled).
     gate_open: bool,
+    /// Samples at the Eq. 21 clamp at this iteration (the waist within twice the
+    /// height margin of the stance legs' reach).
+    clamped: usize,
     /// Replaces the knee index (tests).
     synthetic: Option<SyntheticIndex>,
     report: SearchReport,
@@ -479,6 +484,7 @@ impl<'a> StraightLegHooks<'a> {
                 low: vec![0.0; inputs.len()],
                 low_smoothed: vec![0.0; inputs.len()],
                 gate_open: false,
+                clamped: 0,
                 synthetic: None,
                 report: SearchReport::default(),
             }),
@@ -531,8 +537,9 @@ impl<'a> StraightLegHooks<'a> {
     ///   the cap: a smooth dent whose z'' (Eq. 7's g + z'') stays small, not a
     ///   one-sample notch. The depth only grows, so -Delta H cannot cycle against
     ///   the raise; it stops where the error is within e_th (or at `lowering_max`).
-    /// - Where the swing knee is over-stretched the waist is too high for the swing
-    ///   foot: -Delta H whatever the ZMP error.
+    /// - Where a swing knee is straight, the swing leg's reach (every leg's counts,
+    ///   Eq. 21) holds the sample: as above, no probe, and -Delta H only where
+    ///   |e_zmp| > e_th.
     fn index_field(&mut self, inputs: &LoopInputs, state: &LoopState) {
         let n = state.len();
         let Some(mut search) = self.search.take() else {
@@ -554,6 +561,7 @@ impl<'a> StraightLegHooks<'a> {
             .sum();
         search.gate_open = xy_sum < TUNING.lowering_gate * o.tolerance;
         let x_weight = TUNING.delta_p_x_weight;
+        search.clamped = 0;
         for t in 0..n {
             let support = inputs.support[t];
             let straight = state.knee_straight[t];
@@ -565,7 +573,9 @@ impl<'a> StraightLegHooks<'a> {
             let swing_straight = Side::BOTH
                 .iter()
                 .any(|&s| !support.is_stance(s) && straight[s.index()]);
-            let held = search.capped[t] || w.z >= stance_reach - 2.0 * margin || swing_straight;
+            let clamped = w.z >= stance_reach - 2.0 * margin;
+            search.clamped += usize::from(clamped);
+            let held = search.capped[t] || clamped || swing_straight;
             let step = search.step[t];
             let (mut dx, mut raw): (f64, i8) = (0.0, 0);
             search.held[t] = held;
@@ -840,16 +850,15 @@ impl StraightLegHooks<'_> {
     fn report_search(&mut self) {
         let n = self.smoothed.len();
         if let Some(search) = self.search.as_mut() {
-            // The cap (or its envelope), not the field, set the height where it is
-            // below what the field asked for. Stationary (DESIGN 1.4): the current
+            // The cap (or its envelope), not the field, set the height where it
+            // differs from what the field asked for. Stationary (DESIGN 1.4): the current
             // point is the best on the circle of the sample's step, or the cap holds
             // a sample the field would raise; -Delta H acts nowhere (where it acted
             // the ZMP error was above e_th).
-            let (mut step_max, mut capped, mut stationary) = (0.0f64, 0usize, true);
+            let (mut step_max, mut stationary) = (0.0f64, true);
             for t in 0..n {
                 search.capped[t] = self.smoothed[t] < self.desired[t] - 1e-9
                     || self.smoothed[t] > self.desired[t] + 1e-9;
-                capped += usize::from(search.capped[t]);
                 let at_rest = (search.raw[t] == 0 || (search.raw[t] > 0 && search.capped[t]))
                     && !search.wants_lower[t];
                 if !at_rest {
@@ -857,10 +866,9 @@ impl StraightLegHooks<'_> {
                     step_max = step_max.max(search.step[t]);
                 }
             }
-            // (every sample has a stance leg)
             search.report = SearchReport {
                 step_max_m: step_max,
-                clamp_share: capped as f64 / n.max(1) as f64,
+                clamp_share: search.clamped as f64 / n.max(1) as f64,
                 stationary,
             };
         }
