@@ -152,7 +152,8 @@ pub struct Metrics {
     pub height_clamp_share: Option<f64>,
     /// `index` only: whether the last iteration is stationary (DESIGN 1.4): every
     /// bent stance sample's best circle point at its final step is its current
-    /// point, and where -Delta H acted the ZMP error is within e_th.
+    /// point, and where -Delta H acted the ZMP error is within e_th (or the last
+    /// lowering there did not reduce it, and -Delta H acts there no more).
     pub height_stationary: Option<bool>,
     /// Straight-leg plans: whether the knee-shaping stage (DESIGN 1.4) kept every
     /// knee within `options.knee_accel_limit` and `options.knee_jerk_limit`. `false`:

@@ -107,6 +107,11 @@ pub struct Tuning {
     pub lowering_gate: f64,
     /// Deepest accumulated -Delta H per sample, share of L. Default 0.05.
     pub lowering_max: f64,
+    /// -Delta H acts again at a sample only where its last lowering, once the x/y
+    /// loop settled on it, brought |e_zmp| below this share of the error it acted on;
+    /// elsewhere the error is one a lower waist does not reduce (near the contact
+    /// changes) and the sample is done. Default 0.9.
+    pub lowering_progress: f64,
     /// Upward acceleration bound of the index search's target (a closing), share of
     /// the opening's downward bound. Default 1.
     pub closing_share: f64,
@@ -193,6 +198,7 @@ pub const TUNING: Tuning = Tuning {
     lowering_smoothing: 1000.0,
     lowering_gate: 2.0,
     lowering_max: 0.05,
+    lowering_progress: 0.9,
     closing_share: 1.0,
     roll_reach_slack: 1e-4,
     roll_ramp_share: 0.5,

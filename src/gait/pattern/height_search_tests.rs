@@ -126,14 +126,15 @@ fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
     assert_eq!(out.metrics.knee_straight_fraction, Some(0.0));
 }
 
-/// -Delta H acts: with a lower ZMP error threshold the search lowers the waist where the
-/// knee is straight (the search's plans, before knee shaping, which may shape the two
-/// requests' waists in different ways), and the ZMP error max of the plan falls
-/// (shaped or not). (0.001 m, not the 0.0005: at 0.0005 m the search is not
-/// stationary after 100 iterations on this request, -Delta H still wanting to act at
-/// 15 to 100 samples whose ZMP error the x/y loop leaves between 0.5 mm and its floor
-/// near the contact changes, so the reach ladder makes the plan, which `index_plan`
-/// rejects. At 0.001 m the search is stationary after 41 iterations.)
+/// -Delta H acts: with `zmp_error_threshold: 0.0005` the search lowers the waist where
+/// the knee is straight and the ZMP error max of its plan falls (the search's plans,
+/// before knee shaping, which may shape the two requests' waists in different ways).
+/// The index search makes the shaped plan too (it fell back to the reach ladder when
+/// -Delta H kept acting at samples whose error a lower waist does not reduce, near
+/// the contact changes; `TUNING.lowering_progress` now ends it there). The shaped
+/// plan's ZMP error max falls at 0.001 m; at 0.0005 m the shaping leaves its own
+/// largest error 0.15 s after lift-off (0.31 mm, against the default's 0.25 mm in
+/// double support).
 #[test]
 fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
     let searched = |f: fn(&mut PlanOptions)| {
@@ -147,7 +148,7 @@ fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
         (m, out)
     };
     let (m, default) = searched(|_| {});
-    let (_, low) = searched(|o| o.zmp_error_threshold = Some(0.001));
+    let (_, low) = searched(|o| o.zmp_error_threshold = Some(0.0005));
     let (zd, zl) = (waist_z(&default), waist_z(&low));
     // the largest lowering where a stance knee of the default plan is straight
     let straight = |t: usize| {
@@ -167,6 +168,8 @@ fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
     // and nowhere raised
     let raised = (0..zd.len()).map(|t| zl[t] - zd[t]).fold(0.0, f64::max);
     assert!(raised < 1e-6, "raised by {raised} m");
+    // (`index_plan` asserts that the index search made the shaped plan)
+    let _ = index_plan(|o| o.zmp_error_threshold = Some(0.0005));
     for (default, low) in [
         (default, low),
         (

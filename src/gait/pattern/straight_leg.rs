@@ -39,8 +39,9 @@
 //!   smoothed by Eq. 19 with a large k, and the field's dips below the bound get the
 //!   opening's curvature bound upwards too (a closing), so no one-sample dent puts a
 //!   z'' spike into the multi-body ZMP (Eq. 7's g + z''). A held sample stays held
-//!   and the lowering only deepens, so the search cannot cycle; it is stationary
-//!   when no probe moves and -Delta H acts nowhere, and the loop converges only
+//!   and the lowering only deepens, so the search cannot cycle; a sample whose last
+//!   lowering did not bring its ZMP error down (`lowering_progress`) is lowered no
+//!   more. It is stationary when no probe moves and -Delta H acts nowhere, and the loop converges only
 //!   where it is (`LoopHooks::settled`), so a converged search is a stationary one.
 //!   hoap1 default request: 21 iterations. Where its loop does not converge within
 //!   `options.max_iterations`, the reach ladder makes the plan and
@@ -408,6 +409,11 @@ struct IndexSearch {
     wants_lower: Vec<bool>,
     /// Accumulated -Delta H per sample (COG terms, m), before the Eq. 19 smoothing.
     low: Vec<f64>,
+    /// |e_zmp| of each sample when -Delta H last acted there, m (infinite before).
+    error_at_lowering: Vec<f64>,
+    /// Where a lowering did not bring |e_zmp| down by `TUNING.lowering_progress`
+    /// (an error that a lower waist does not reduce): -Delta H acts there no more.
+    lowering_spent: Vec<bool>,
     /// `low` smoothed by Eq. 19 with `TUNING.lowering_smoothing x k`: how far the
     /// ceiling is below the reach cap.
     low_smoothed: Vec<f64>,
@@ -482,6 +488,8 @@ impl<'a> StraightLegHooks<'a> {
                 held: vec![false; inputs.len()],
                 wants_lower: vec![false; inputs.len()],
                 low: vec![0.0; inputs.len()],
+                error_at_lowering: vec![f64::INFINITY; inputs.len()],
+                lowering_spent: vec![false; inputs.len()],
                 low_smoothed: vec![0.0; inputs.len()],
                 gate_open: false,
                 clamped: 0,
@@ -536,7 +544,11 @@ impl<'a> StraightLegHooks<'a> {
     ///   caller smooths by Eq. 19 with a large k (`lowering_smoothing`) and takes off
     ///   the cap: a smooth dent whose z'' (Eq. 7's g + z'') stays small, not a
     ///   one-sample notch. The depth only grows, so -Delta H cannot cycle against
-    ///   the raise; it stops where the error is within e_th (or at `lowering_max`).
+    ///   the raise; it stops where the error is within e_th, at `lowering_max`, or
+    ///   where the last lowering, once the x/y loop settled on it, did not bring the
+    ///   error below `lowering_progress` times what it was (hoap1 at e_th 0.5 mm:
+    ///   samples near the contact changes, whose error a lower waist does not
+    ///   reduce, kept the search from ever being stationary).
     /// - Where a swing knee is straight, the swing leg's reach (every leg's counts,
     ///   Eq. 21) holds the sample: as above, no probe, and -Delta H only where
     ///   |e_zmp| > e_th.
@@ -579,14 +591,23 @@ impl<'a> StraightLegHooks<'a> {
             let step = search.step[t];
             let (mut dx, mut raw): (f64, i8) = (0.0, 0);
             search.held[t] = held;
-            let e = state.e_zmp[t];
-            let wants = held && e[0].hypot(e[1]) > e_th && search.low[t] < low_max;
-            search.wants_lower[t] = wants;
+            let e = state.e_zmp[t][0].hypot(state.e_zmp[t][1]);
+            let mut wants =
+                held && e > e_th && search.low[t] < low_max && !search.lowering_spent[t];
             search.lowered[t] = false;
             if wants && search.gate_open {
-                search.low[t] = (search.low[t] + delta_h).min(low_max);
-                search.lowered[t] = true;
+                // Each lowering is judged once the x/y loop has settled on it (the
+                // gate is open again): one that did not reduce the error is the last.
+                if e > TUNING.lowering_progress * search.error_at_lowering[t] {
+                    search.lowering_spent[t] = true;
+                    wants = false;
+                } else {
+                    search.low[t] = (search.low[t] + delta_h).min(low_max);
+                    search.error_at_lowering[t] = e;
+                    search.lowered[t] = true;
+                }
             }
+            search.wants_lower[t] = wants;
             if !held {
                 let waist = state.waist[t];
                 let feet = &inputs.feet[t];
