@@ -41,8 +41,9 @@
 //!   z'' spike into the multi-body ZMP (Eq. 7's g + z''). A held sample stays held
 //!   and the lowering only deepens, so the search cannot cycle; a sample whose last
 //!   lowering did not bring its ZMP error down (`lowering_progress`) is lowered no
-//!   more. It is stationary when no probe moves and -Delta H acts nowhere, and the loop converges only
-//!   where it is (`LoopHooks::settled`), so a converged search is a stationary one.
+//!   more. It is stationary when no probe moves and -Delta H acts nowhere, and the
+//!   loop converges only where it is (`LoopHooks::settled`), so a converged search
+//!   is a stationary one.
 //!   hoap1 default request: 21 iterations. Where its loop does not converge within
 //!   `options.max_iterations`, the reach ladder makes the plan and
 //!   `metrics.height_search` says `reach:<envelope>`.
