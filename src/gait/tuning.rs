@@ -90,8 +90,11 @@ pub struct Tuning {
     pub rprop_max_step: f64,
     /// Weight of the x part of Delta P_min added to the COG target's x correction.
     /// Default 0: the x part moves the COG, which the first loop (Eq. 13 to 16)
-    /// immediately pulls back to the ZMP reference, so added in full it leaves a
-    /// standing ZMP error of about r; the x freedom belongs to the ZMP loop.
+    /// immediately pulls back to the ZMP reference; the x freedom belongs to the ZMP
+    /// loop. Measured on hoap1's default request (`gaitplan plan`): at 1 the index
+    /// search fails after 6 iterations and `reach:opening` makes the plan; at 0.25
+    /// it converges in 23 iterations but leaves a ZMP error max of 3.97 mm (above
+    /// DESIGN's 3 mm; 0.25 mm at 0) and 13.29 J a cycle (12.90 J at 0).
     pub delta_p_x_weight: f64,
     /// The waist solve's backtracking gain. Default shrink 0.5, min 1/64, grow 1.5.
     pub waist_gain: WaistGain,
