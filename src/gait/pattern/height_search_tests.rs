@@ -306,8 +306,9 @@ fn a_tight_tolerance_converges_by_the_index_search() {
 #[test]
 fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
     use crate::gait::robot::kinematics::max_waist_z;
+    use crate::gait::robot::model::rpy;
     use crate::gait::tuning::TUNING;
-    use nalgebra::{Translation3, UnitQuaternion};
+    use nalgebra::Translation3;
     let (m, spec) = hoap1_spec(|_| {});
     let probe = SearchProbe {
         skip_knee_shaping: true,
@@ -317,10 +318,7 @@ fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
     let reported = out.metrics.height_clamp_share.unwrap();
     let pose = |p: &[f64; 6]| {
-        Isometry3::from_parts(
-            Translation3::new(p[0], p[1], p[2]),
-            UnitQuaternion::from_euler_angles(p[3], p[4], p[5]),
-        )
+        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rpy(p[3], p[4], p[5]))
     };
     let samples = &out.trajectory.samples;
     let at_clamp = samples
