@@ -62,7 +62,7 @@ use super::convergence::{
     LoopConfig, LoopHooks, LoopInputs, LoopOutcome, LoopState, refresh_bodies, run,
 };
 use super::joint_limiter::{SeriesBounds, limit_series, peak_derivatives, raise_to_bounds};
-use super::waist_height::{HeightScratch, closing, opening};
+use super::waist_height::{HeightScratch, closing, opening, smooth_lower_envelope};
 use crate::gait::evaluation::dynamics::{add_dynamics, load_sharing};
 use crate::gait::evaluation::knee_index::{
     ksi_from_axis, kti_quasi_static_from_axis, weighted_by_share,
@@ -273,34 +273,6 @@ pub struct SearchReport {
     pub clamp_share: f64,
     /// DESIGN 1.4 stationarity.
     pub stationary: bool,
-}
-
-/// A smooth function never above `x`: the running minimum over +-3h samples, then
-/// three running means over +-h samples (a cubic B-spline kernel, so the result is C2
-/// in the continuous limit). Each mean at t averages minima over windows that all
-/// contain t, so the result is <= x everywhere. Ends use the shrunk windows.
-pub fn smooth_lower_envelope(x: &[f64], h: usize, out: &mut Vec<f64>, scratch: &mut Vec<f64>) {
-    let n = x.len();
-    out.clear();
-    scratch.clear();
-    if n == 0 {
-        return;
-    }
-    let w = 3 * h;
-    for t in 0..n {
-        let lo = t.saturating_sub(w);
-        let hi = (t + w).min(n - 1);
-        out.push(x[lo..=hi].iter().cloned().fold(f64::INFINITY, f64::min));
-    }
-    for _ in 0..3 {
-        scratch.clear();
-        scratch.extend_from_slice(out);
-        for t in 0..n {
-            let lo = t.saturating_sub(h);
-            let hi = (t + h).min(n - 1);
-            out[t] = scratch[lo..=hi].iter().sum::<f64>() / (hi - lo + 1) as f64;
-        }
-    }
 }
 
 /// The straight-leg extensions of the convergent calculation (DESIGN 1.4).
@@ -1750,31 +1722,6 @@ mod tests {
             ),
             None
         );
-    }
-
-    /// The envelope never exceeds its input, keeps a constant, and has bounded second
-    /// differences even where the input has a kink and a step.
-    #[test]
-    fn lower_envelope_stays_below_and_is_smooth() {
-        let x: Vec<f64> = (0..300)
-            .map(|i| {
-                let t = i as f64;
-                let v = 0.27 - 1e-5 * (t - 150.0).abs();
-                if (100..120).contains(&i) { v - 2e-3 } else { v }
-            })
-            .collect();
-        let (mut e, mut s) = (vec![], vec![]);
-        smooth_lower_envelope(&x, 10, &mut e, &mut s);
-        assert!(e.iter().zip(&x).all(|(a, b)| a <= b));
-        let max_dd = (1..299)
-            .map(|t| (e[t + 1] - 2.0 * e[t] + e[t - 1]).abs())
-            .fold(0.0, f64::max);
-        // a 2 mm step spread by a 3-box kernel of half-width 10 has second
-        // differences of about step / 21^2 (the raw input's is the step itself); the
-        // shrunk end windows and the kink add a little
-        assert!(max_dd <= 1.5 * 2e-3 / 441.0, "{max_dd}");
-        smooth_lower_envelope(&[0.25; 40], 10, &mut e, &mut s);
-        assert!(e.iter().all(|&v| (v - 0.25).abs() < 1e-15));
     }
 
     /// The posture read from the loop's body poses (what the index means use every

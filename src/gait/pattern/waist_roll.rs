@@ -6,15 +6,15 @@
 //! Rolling the waist towards the stance leg by phi turns that load's lever arm
 //! (r_y, r_z) about the hip roll axis into r_y cos phi - r_z sin phi, so the gravity
 //! moment falls. The swing hip rises by about hip spacing x sin phi, so per single
-//! support phase the roll lives on a window [t0, t1] inside the phase where the
-//! swing leg has reach to spare (see [`roll_trajectory`]) as `phi(t) = A b(u)`,
-//! u = (t - t0) / (t1 - t0), with the plateau profile b ([`plateau_profile`]: quintic
-//! ramps with zero rate and acceleration at both ends), so angle, rate and
-//! acceleration are continuous with the roll of 0 at lift-off, touch-down, in double
-//! support and the settle phases. A is the largest amplitude up to the limit at which
-//! the swing leg still reaches its planned path with the stance leg straight (the
-//! highest waist a straight-leg plan can take, Eq. 21), so the swing height is
-//! unchanged. The ramp share is `TUNING.roll_ramp_share`.
+//! support phase the roll is bounded at every sample by the largest roll at which the
+//! swing leg still reaches its planned path with the stance leg straight (the highest
+//! waist a straight-leg plan can take, Eq. 21), up to the limit; the bound is 0 near
+//! lift-off and touch-down, where the swing leg does not reach (see
+//! [`roll_trajectory`]). The roll is the smooth lower envelope of that bound
+//! ([`smooth_lower_envelope`]: a running minimum, then three box means of half-width
+//! `TUNING.roll_smoothing_s`), so it never exceeds it (the swing height is unchanged),
+//! and angle, rate and acceleration are continuous with the roll of 0 at lift-off,
+//! touch-down, in double support and the settle phases.
 //!
 //! Frames: world x forward, y left, z up; the roll is about the waist's own x axis
 //! after its yaw (intrinsic Z-Y-X, DESIGN 1), rad, positive = left side up.
@@ -22,6 +22,7 @@
 use super::convergence::LoopInputs;
 use super::footsteps::{Timeline, smoothstep5};
 use super::sway::SwayTrajectory;
+use super::waist_height::smooth_lower_envelope;
 use crate::gait::output::Support;
 use crate::gait::robot::kinematics::{hip_position, max_waist_z};
 use crate::gait::robot::model::{Model, Side};
@@ -39,8 +40,20 @@ pub fn plateau_profile(u: f64, ramp: f64) -> f64 {
     smoothstep5((u / ramp).min(1.0)) * smoothstep5(((1.0 - u) / ramp).min(1.0))
 }
 
-/// The roll of one single support phase: `amplitude b((t - t0) / (t1 - t0), ramp)`
-/// ([`plateau_profile`]) on the window [t0, t1], 0 outside it.
+/// How a single support phase's roll follows its per-sample bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RollShape {
+    /// `peak b((t - t0) / (t1 - t0), ramp)` ([`plateau_profile`]): the bound's
+    /// shape where it is itself one bump (OP3).
+    Plateau { ramp: f64 },
+    /// The smooth lower envelope of the bound ([`smooth_lower_envelope`], box means
+    /// of half-width `smoothing` samples): where the bound is flat-topped (hoap1).
+    Envelope { smoothing: usize },
+}
+
+/// The roll of one single support phase on the window (t0, t1), 0 outside it: of
+/// the two shapes, each at most the bound everywhere, the one with the larger mean
+/// roll.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RollWindow {
     /// s
@@ -48,9 +61,8 @@ pub struct RollWindow {
     /// s
     pub t1: f64,
     /// Signed peak roll, rad (negative for a left stance leg).
-    pub amplitude: f64,
-    /// Ramp share of the window at each end.
-    pub ramp: f64,
+    pub peak: f64,
+    pub shape: RollShape,
 }
 
 /// The roll trajectory: per sample (rad) and per single support phase.
@@ -93,26 +105,31 @@ pub fn roll_trajectory(
         let Some((t0, t1)) = reach_window(model, inputs, stance, &samples) else {
             continue;
         };
-        let ramp = TUNING.roll_ramp_share;
-        let inside: Vec<_> = samples
+        let inside: Vec<(usize, [f64; 2], f64)> = samples
             .iter()
             .filter(|(t, _)| inputs.t[*t] > t0 && inputs.t[*t] < t1)
-            .map(|&(t, xy)| {
-                let u = (inputs.t[t] - t0) / (t1 - t0);
-                (t, xy, plateau_profile(u, ramp))
-            })
+            .map(|&(t, xy)| (t, xy, sample_bound(model, inputs, t, xy, stance, limit)))
             .collect();
-        let amplitude = window_amplitude(model, inputs, stance, &inside, limit);
+        let plateau = plateau_roll(inputs, (t0, t1), &inside);
+        let envelope = envelope_roll(inputs, &samples, &inside);
+        let sum = |r: &[(usize, f64)]| r.iter().map(|x| x.1).sum::<f64>();
+        let (roll, shape) = if sum(&plateau.0) >= sum(&envelope.0) {
+            plateau
+        } else {
+            envelope
+        };
         // Towards the stance leg: left stance rolls the left side down (phi < 0).
-        let signed = -stance.sign() * amplitude;
-        for &(t, _, b) in &inside {
-            plan.roll[t] = signed * b;
+        let sign = -stance.sign();
+        let mut peak = 0.0f64;
+        for &(t, phi) in &roll {
+            plan.roll[t] = sign * phi;
+            peak = peak.max(phi);
         }
         plan.windows.push(RollWindow {
             t0,
             t1,
-            amplitude: signed,
-            ramp,
+            peak: sign * peak,
+            shape,
         });
     }
     plan
@@ -177,26 +194,63 @@ fn reach_window(
     Some((t0, t1))
 }
 
-/// The largest amplitude A <= `limit` at which every sample of the window keeps its
-/// swing leg within reach: per sample the largest roll that does ([`sample_bound`]),
-/// divided by the profile b there.
-fn window_amplitude(
-    model: &Model,
+/// The plateau shape on the window `(t0, t1)` through the samples `inside` it (each
+/// with its bound, rad): the largest peak at which [`plateau_profile`] stays within
+/// every sample's bound. Returns (sample, roll) pairs, rad.
+fn plateau_roll(
     inputs: &LoopInputs,
-    stance: Side,
+    (t0, t1): (f64, f64),
     inside: &[(usize, [f64; 2], f64)],
-    limit: f64,
-) -> f64 {
-    let mut amplitude = limit;
-    for &(t, xy, b) in inside {
-        if b <= 0.0 {
-            continue;
-        }
-        // Only a bound below the current amplitude can lower it.
-        let bound = sample_bound(model, inputs, t, xy, stance, amplitude * b);
-        amplitude = amplitude.min(bound / b);
+) -> (Vec<(usize, f64)>, RollShape) {
+    let ramp = TUNING.roll_ramp_share;
+    let profile: Vec<(usize, f64, f64)> = inside
+        .iter()
+        .map(|&(t, _, bound)| {
+            (
+                t,
+                plateau_profile((inputs.t[t] - t0) / (t1 - t0), ramp),
+                bound,
+            )
+        })
+        .collect();
+    let peak = profile
+        .iter()
+        .filter(|p| p.1 > 0.0)
+        .map(|&(_, b, bound)| bound / b)
+        .fold(f64::INFINITY, f64::min);
+    let peak = if peak.is_finite() { peak } else { 0.0 };
+    let roll = profile.iter().map(|&(t, b, _)| (t, peak * b)).collect();
+    (roll, RollShape::Plateau { ramp })
+}
+
+/// The envelope shape: the smooth lower envelope of the bound over the phase's
+/// `samples` (0 outside the window, padded with zeros so that the envelope is 0 at
+/// the phase's ends whatever its width), `inside` the window with their bounds, rad.
+fn envelope_roll(
+    inputs: &LoopInputs,
+    samples: &[(usize, [f64; 2])],
+    inside: &[(usize, [f64; 2], f64)],
+) -> (Vec<(usize, f64)>, RollShape) {
+    let h = roll_smoothing_samples(inputs.dt);
+    let pad = 6 * h + 1;
+    let mut bound = vec![0.0; samples.len() + 2 * pad];
+    let first = samples.first().map_or(0, |s| s.0);
+    for &(t, _, b) in inside {
+        bound[pad + t - first] = b;
     }
-    amplitude
+    let (mut envelope, mut scratch) = (Vec::new(), Vec::new());
+    smooth_lower_envelope(&bound, h, &mut envelope, &mut scratch);
+    let roll = samples
+        .iter()
+        .map(|&(t, _)| (t, envelope[pad + t - first]))
+        .collect();
+    (roll, RollShape::Envelope { smoothing: h })
+}
+
+/// The envelope's half-width in samples of `dt` s: `TUNING.roll_smoothing_s`, at
+/// least one sample.
+fn roll_smoothing_samples(dt: f64) -> usize {
+    ((TUNING.roll_smoothing_s / dt).round() as usize).max(1)
 }
 
 /// How far the stance-side waist height bound (Eq. 21) exceeds the swing leg's at
@@ -283,9 +337,12 @@ mod tests {
 
     /// Angle, rate and acceleration are continuous: the roll is 0 in double support,
     /// towards the stance leg in single support, and its sampled third differences stay
-    /// within what the window's smooth profile gives (A 60 / (ramp T)^3 dt^3, see
-    /// [`plateau_profile`]): a step in the rate or the acceleration would show as a
-    /// third difference of the step times dt or dt^2.
+    /// within what the window's shape gives: the plateau's peak 60 / (ramp T)^3 dt^3
+    /// (see [`plateau_profile`]); for the envelope, three box means of w = 2h + 1
+    /// samples, whose third difference is that of the running minimum m over spans of
+    /// w divided by w^3, with m in [0, peak], so at most 4 peak / w^3. A step in the
+    /// rate or the acceleration would show as a third difference of the step times dt
+    /// or dt^2.
     #[test]
     fn roll_is_continuous_and_zero_outside_single_support() {
         let (m, p) = rolled(12.0);
@@ -323,6 +380,14 @@ mod tests {
             singles.count(),
             "every single support rolls"
         );
+        // hoap1's bound is flat-topped under the limit: the envelope follows it
+        assert!(
+            plan.windows
+                .iter()
+                .all(|w| matches!(w.shape, RollShape::Envelope { .. })),
+            "{:?}",
+            plan.windows
+        );
         for t in 3..roll.len() {
             let d3 = roll[t] - 3.0 * roll[t - 1] + 3.0 * roll[t - 2] - roll[t - 3];
             let (t_lo, t_hi) = (inputs.t[t - 3], inputs.t[t]);
@@ -330,10 +395,17 @@ mod tests {
                 .windows
                 .iter()
                 .filter(|w| w.t1 > t_lo && w.t0 < t_hi)
-                .map(|w| w.amplitude.abs() * 60.0 / (w.ramp * (w.t1 - w.t0)).powi(3))
+                .map(|w| match w.shape {
+                    RollShape::Plateau { ramp } => {
+                        w.peak.abs() * 60.0 / (ramp * (w.t1 - w.t0)).powi(3) * dt.powi(3)
+                    }
+                    RollShape::Envelope { smoothing } => {
+                        4.0 * w.peak.abs() / ((2 * smoothing + 1) as f64).powi(3)
+                    }
+                })
                 .fold(0.0, f64::max);
             assert!(
-                d3.abs() <= bound * dt.powi(3) * 1.01 + 1e-15,
+                d3.abs() <= bound * (1.0 + 1e-9) + 1e-15,
                 "third difference {d3:e} at {} s",
                 inputs.t[t]
             );
