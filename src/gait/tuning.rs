@@ -131,16 +131,19 @@ pub struct Tuning {
     /// total 18 % instead of 21 % against the fixed baseline: the shorter ramps roll
     /// the waist faster, and the swing leg's reach holds the plateau lower).
     pub roll_ramp_share: f64,
-    /// `waist_roll: unload_hip`, the envelope shape: half-width, s, of the box means
-    /// of the smooth lower envelope that makes the roll from its per-sample bound (the
-    /// swing leg's reach). Default 0.025 (hoap1 default request, roll limit 20 deg,
-    /// `gaitplan sweep --roll-limits 0,20`: the straight-leg plan's energy 30.8 %
-    /// below the fixed-attitude 40 deg baseline and the rolling baseline's hip roll
-    /// energy 23.8 % below the fixed one's, against 27.3 % and 20.0 % with the plateau
-    /// shape alone; at 0.02, 31.9 % and 25.0 %, but the hip roll torque peaks at 2.94
-    /// N m of its 3 N m effort limit where the roll sets in; at 0.01 the plan breaks
-    /// that limit, 3.03 N m).
-    pub roll_smoothing_s: f64,
+    /// `waist_roll: unload_hip`, the envelope shape: half-width of the box means of
+    /// the smooth lower envelope that makes the roll from its per-sample bound (the
+    /// swing leg's reach), share of the robot's pendulum time sqrt(L / g). Default
+    /// 0.175 (hoap1: 0.025 s; its default request at roll limit 20 deg, `gaitplan
+    /// sweep --roll-limits 0,20`: the straight-leg plan's energy 30.8 % below the
+    /// fixed-attitude 40 deg baseline and the rolling baseline's hip roll energy 23.8 %
+    /// below the fixed one's, against 27.3 % and 20.0 % with the plateau shape alone;
+    /// at 0.02 s, 31.9 % and 25.0 %, but the hip roll torque peaks at 2.94 N m of its
+    /// 3 N m effort limit where the roll sets in; at 0.01 s the plan breaks that limit,
+    /// 3.03 N m. TALOS, 6 steps, 35 deg baseline: at 0.025 s the envelope rolls more
+    /// than the plateau but costs 8.5 % more hip roll energy than the fixed attitude;
+    /// at its own 0.047 s the plateau makes the roll, 2.9 % below).
+    pub roll_smoothing: f64,
     /// Passes of the knee limiter per iteration (limit every knee, move the waist; a
     /// moved waist bends the other knee too). Default 8.
     pub knee_limiter_passes: usize,
@@ -216,7 +219,7 @@ pub const TUNING: Tuning = Tuning {
     closing_share: 1.0,
     roll_reach_slack: 1e-4,
     roll_ramp_share: 0.5,
-    roll_smoothing_s: 0.025,
+    roll_smoothing: 0.175,
     knee_limiter_passes: 8,
     smooth_waist_blend_s: 0.03,
     smooth_waist_floor: 1e-5,

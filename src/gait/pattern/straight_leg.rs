@@ -251,14 +251,6 @@ pub fn near_straight_coefficient(model: &Model) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// The shorter leg's length L1 + L2, m: the scale of [`TUNING`]'s steps.
-pub fn leg_scale(model: &Model) -> f64 {
-    model
-        .leg(Side::Left)
-        .length()
-        .min(model.leg(Side::Right).length())
-}
-
 /// A stand-in for the knee index in tests of the search: `f(waist, stance reach z)`
 /// (the waist pose and the highest waist z every stance leg reaches, Eq. 21).
 pub type SyntheticIndex = fn(&Isometry3<f64>, f64) -> f64;
@@ -534,7 +526,7 @@ impl<'a> StraightLegHooks<'a> {
         let delta_h = o.delta_h.unwrap_or(0.0);
         let e_th = o.zmp_error_threshold.unwrap_or(f64::INFINITY);
         let which = o.index.unwrap_or_default();
-        let scale = leg_scale(self.model);
+        let scale = self.model.leg_scale();
         let (min_step, max_step) = (TUNING.rprop_min_step * scale, TUNING.rprop_max_step * scale);
         let low_max = TUNING.lowering_max * scale;
         let margin = TUNING.height_margin;
@@ -994,7 +986,7 @@ impl StraightLegHooks<'_> {
                 _ => 0.0,
             })
             .collect();
-        let scale = leg_scale(model);
+        let scale = model.leg_scale();
         let width = match blend {
             Blend::Following => blend_width(
                 &gap,
@@ -1186,7 +1178,7 @@ impl LoopHooks for StraightLegHooks<'_> {
         }
         self.desired = desired_all;
         self.apply_envelope(inputs.dt);
-        let max_step = TUNING.max_height_step * leg_scale(self.model);
+        let max_step = TUNING.max_height_step * self.model.leg_scale();
         self.report_search();
         for t in 0..n {
             let step = (self.smoothed[t] - state.cog_target[t][2]).clamp(-max_step, max_step);

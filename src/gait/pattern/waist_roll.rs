@@ -10,11 +10,15 @@
 //! swing leg still reaches its planned path with the stance leg straight (the highest
 //! waist a straight-leg plan can take, Eq. 21), up to the limit; the bound is 0 near
 //! lift-off and touch-down, where the swing leg does not reach (see
-//! [`roll_trajectory`]). The roll is the smooth lower envelope of that bound
-//! ([`smooth_lower_envelope`]: a running minimum, then three box means of half-width
-//! `TUNING.roll_smoothing_s`), so it never exceeds it (the swing height is unchanged),
-//! and angle, rate and acceleration are continuous with the roll of 0 at lift-off,
-//! touch-down, in double support and the settle phases.
+//! [`roll_trajectory`]). The roll stays under that bound, so the swing height is
+//! unchanged, in one of two shapes ([`RollShape`]), whichever rolls more on average:
+//! the bound's smooth lower envelope ([`smooth_lower_envelope`]: a running minimum,
+//! then three box means of half-width `TUNING.roll_smoothing` of the pendulum time),
+//! which follows a flat-topped bound (hoap1), or the plateau profile
+//! ([`plateau_profile`], quintic ramps with zero rate and acceleration at both ends)
+//! at the largest peak under the bound, which fits a bound that is itself one bump
+//! (OP3, TALOS). Either way angle, rate and acceleration are continuous with the roll
+//! of 0 at lift-off, touch-down, in double support and the settle phases.
 //!
 //! Frames: world x forward, y left, z up; the roll is about the waist's own x axis
 //! after its yaw (intrinsic Z-Y-X, DESIGN 1), rad, positive = left side up.
@@ -25,7 +29,7 @@ use super::sway::SwayTrajectory;
 use super::waist_height::smooth_lower_envelope;
 use crate::gait::output::Support;
 use crate::gait::robot::kinematics::{hip_position, max_waist_z};
-use crate::gait::robot::model::{Model, Side};
+use crate::gait::robot::model::{GRAVITY, Model, Side};
 use crate::gait::tuning::TUNING;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -111,7 +115,7 @@ pub fn roll_trajectory(
             .map(|&(t, xy)| (t, xy, sample_bound(model, inputs, t, xy, stance, limit)))
             .collect();
         let plateau = plateau_roll(inputs, (t0, t1), &inside);
-        let envelope = envelope_roll(inputs, &samples, &inside);
+        let envelope = envelope_roll(model, inputs, &samples, &inside);
         let sum = |r: &[(usize, f64)]| r.iter().map(|x| x.1).sum::<f64>();
         let (roll, shape) = if sum(&plateau.0) >= sum(&envelope.0) {
             plateau
@@ -227,11 +231,12 @@ fn plateau_roll(
 /// `samples` (0 outside the window, padded with zeros so that the envelope is 0 at
 /// the phase's ends whatever its width), `inside` the window with their bounds, rad.
 fn envelope_roll(
+    model: &Model,
     inputs: &LoopInputs,
     samples: &[(usize, [f64; 2])],
     inside: &[(usize, [f64; 2], f64)],
 ) -> (Vec<(usize, f64)>, RollShape) {
-    let h = roll_smoothing_samples(inputs.dt);
+    let h = roll_smoothing_samples(model, inputs.dt);
     let pad = 6 * h + 1;
     let mut bound = vec![0.0; samples.len() + 2 * pad];
     let first = samples.first().map_or(0, |s| s.0);
@@ -247,10 +252,12 @@ fn envelope_roll(
     (roll, RollShape::Envelope { smoothing: h })
 }
 
-/// The envelope's half-width in samples of `dt` s: `TUNING.roll_smoothing_s`, at
-/// least one sample.
-fn roll_smoothing_samples(dt: f64) -> usize {
-    ((TUNING.roll_smoothing_s / dt).round() as usize).max(1)
+/// The envelope's half-width in samples of `dt` s: `TUNING.roll_smoothing` times
+/// the robot's pendulum time sqrt(L / g) (L its leg length, m), at least one sample;
+/// a larger robot rolls its heavier upper body more slowly.
+fn roll_smoothing_samples(model: &Model, dt: f64) -> usize {
+    let pendulum = (model.leg_scale() / GRAVITY).sqrt();
+    ((TUNING.roll_smoothing * pendulum / dt).round() as usize).max(1)
 }
 
 /// How far the stance-side waist height bound (Eq. 21) exceeds the swing leg's at

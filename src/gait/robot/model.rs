@@ -314,6 +314,14 @@ impl Model {
         &self.legs[side.index()]
     }
 
+    /// The shorter leg's length L1 + L2, m: the scale of the tuning's steps
+    /// (`gait::tuning::TUNING`).
+    pub fn leg_scale(&self) -> f64 {
+        self.leg(Side::Left)
+            .length()
+            .min(self.leg(Side::Right).length())
+    }
+
     /// Revolute joint names in q order.
     pub fn joint_names(&self) -> Vec<String> {
         self.q_joints
