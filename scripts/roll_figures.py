@@ -69,7 +69,9 @@ def hip_energy(metrics, names):
 
 def main():
     robots = sys.argv[1:] or ["hoap1", "op3", "talos"]
-    hip_names = json.loads(os.environ.get("HIP_ROLL_JOINTS", "{}"))  # robot -> {left, right}
+    # robot -> {left, right}; TALOS numbers its leg joints (hip yaw, roll, pitch, knee, ...)
+    hip_names = {"talos": {"left": "leg_left_2_joint", "right": "leg_right_2_joint"}}
+    hip_names.update(json.loads(os.environ.get("HIP_ROLL_JOINTS", "{}")))
     work = tempfile.mkdtemp()
     for name in robots:
         extra = json.loads(os.environ.get("EXTRA_OPTIONS", "{}"))
@@ -87,8 +89,7 @@ def main():
         names = fixed_t["joints"]
         joint_of = hip_names.get(name)
         if joint_of is None:
-            # the second joint of each leg chain is its hip roll (DESIGN 1 leg order);
-            # find it by name
+            # find each side's hip roll joint by name
             def pick(side):
                 c = [i for i, n in enumerate(names) if "hip" in n.lower() and "roll" in n.lower()
                      and (n.lower().startswith(side[0]) or ("_" + side[0] + "_") in n.lower() or side in n.lower())]
