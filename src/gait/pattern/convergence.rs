@@ -56,8 +56,15 @@ pub const COG_TOLERANCE_FLOOR: f64 = 1e-9;
 pub fn cog_tolerance(tolerance: f64, samples: usize) -> f64 {
     (tolerance / samples.max(1) as f64).clamp(COG_TOLERANCE_FLOOR, COG_TOLERANCE)
 }
-/// Newton steps per sample before the waist solve gives up.
+/// Newton steps per sample after which the waist solve stops where its residual is
+/// within DESIGN's `COG_TOLERANCE` (short of the loop's share of the tolerance).
 pub const MAX_NEWTON_STEPS: usize = 50;
+/// Newton steps per sample before the waist solve gives up: past `MAX_NEWTON_STEPS`
+/// it goes on only while the residual is above `COG_TOLERANCE`, where it would fail.
+/// (OP3 with its waist pitched forward 7 to 8 deg: near a straight knee the fixed
+/// Jacobian's steps, halved where the error grows, reach 4e-6 m after 50 steps and
+/// 1e-7 m within 400.)
+pub const MAX_NEWTON_STEPS_RESCUE: usize = 400;
 /// How far past L1 + L2 a commanded ankle may be before the plan fails, m.
 pub const REACH_TOLERANCE: f64 = 1e-9;
 /// Consecutive iterations below the tolerance that count as converged.
@@ -587,7 +594,10 @@ fn kinematics_pass(
         let mut residual = f64::INFINITY;
         let mut gain = 1.0_f64;
         let mut prev_res = f64::INFINITY;
-        for _ in 0..MAX_NEWTON_STEPS {
+        for step in 0..MAX_NEWTON_STEPS_RESCUE {
+            if step >= MAX_NEWTON_STEPS && residual < COG_TOLERANCE {
+                break;
+            }
             let mut clamped = false;
             if let Some(z) = hooks.waist_z_on(inputs, t, &p) {
                 p.z = z;
