@@ -241,6 +241,12 @@ pub struct PlanOptions {
     /// Largest waist roll, deg, in (0, 30] (default 15; the swing leg's reach may
     /// hold the roll lower). `waist_roll: unload_hip` only.
     pub waist_roll_limit_deg: Option<f64>,
+    /// Constant forward lean of the waist, pelvis and trunk together, deg, in [-20,
+    /// 20] (default 0: the paper's upright waist; positive leans forward). A robot
+    /// whose trunk's centre of mass lies behind its hip line walks with straighter
+    /// knees leaning forward: ROBOTIS's own OP3 walking module tilts its body 7 deg
+    /// forward (`hip_pitch_offset`). Baseline and plan lean alike.
+    pub waist_pitch_deg: Option<f64>,
 }
 
 /// Default values, in one place.
@@ -497,6 +503,14 @@ fn resolve_options(c: &mut Checker, method: Method, o: &PlanOptions, model: &Mod
         "",
     );
     let waist_roll_limit_deg = check_waist_roll(c, o);
+    let waist_pitch_deg = o.waist_pitch_deg.unwrap_or(0.0);
+    c.range(
+        "options.waist_pitch_deg",
+        waist_pitch_deg,
+        -20.0,
+        20.0,
+        "deg",
+    );
     // Only the options that apply are resolved (DESIGN 1.4).
     let applies = |v| index_search.then_some(v);
     OptionsSpec {
@@ -521,6 +535,7 @@ fn resolve_options(c: &mut Checker, method: Method, o: &PlanOptions, model: &Mod
         height_smoothing_k: applies(height_smoothing_k),
         waist_roll: o.waist_roll.unwrap_or_default(),
         waist_roll_limit_deg,
+        waist_pitch_deg,
     }
 }
 

@@ -44,6 +44,7 @@ const OPTION_FIELDS = [
   ["height_smoothing_k", "Height smoothing k", "", 1.0, "any", "k of Eq. 19 for the waist height field", "index"],
   ["waist_roll", "Waist roll", "", "fixed", ["fixed", "unload_hip"], "fixed: the paper's upright waist; unload_hip: roll towards the stance leg in single support to unload the stance hip (beyond the paper)"],
   ["waist_roll_limit_deg", "Waist roll limit", "deg", 15, "any", "largest roll; the swing leg's reach may cap it lower", "unload_hip"],
+  ["waist_pitch_deg", "Waist pitch", "deg", 0, "any", "constant forward lean of pelvis and trunk, in [-20, 20] (0: the paper's upright waist; ROBOTIS's own OP3 walk leans 7)"],
 ];
 
 export function fieldId(path) {

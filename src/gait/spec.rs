@@ -195,6 +195,9 @@ pub struct OptionsSpec {
     /// Largest waist roll, deg (`waist_roll: unload_hip` only).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub waist_roll_limit_deg: Option<f64>,
+    /// Constant forward lean of the waist, deg (0: upright, the paper).
+    #[serde(default)]
+    pub waist_pitch_deg: f64,
 }
 
 /// How explicit footsteps walk, resolved: a request has no field for these, so they
@@ -355,7 +358,7 @@ mod tests {
                 "dt": 0.005, "max_iterations": 100, "tolerance": 1e-4, "com_height": 0.2,
                 "baseline_knee_bend_deg": 40.0, "knee_accel_limit": 400.0, "knee_jerk_limit": 2e4,
                 "smoothing": "correction", "smoothing_k": 0.0, "settle_s": 1.0, "ramp_s": 0.0,
-                "zmp_sweep": 0.0, "waist_roll": "fixed"
+                "zmp_sweep": 0.0, "waist_roll": "fixed", "waist_pitch_deg": 0.0
             }
         });
         for (k, x) in gait.as_object().unwrap() {
@@ -420,14 +423,15 @@ mod tests {
             panic!("{old:?}")
         };
         assert_eq!(f.gait, FootstepGaitSpec::BEFORE_THE_FIELD);
-        // A row stored before `waist_roll` existed walks at the paper's fixed attitude.
+        // A row stored before `waist_roll` and `waist_pitch_deg` existed walks at the
+        // paper's fixed, upright attitude.
         let mut before = spec_json(json!({"footsteps": footsteps()}));
-        before["options"]
-            .as_object_mut()
-            .unwrap()
-            .remove("waist_roll");
+        let options = before["options"].as_object_mut().unwrap();
+        options.remove("waist_roll");
+        options.remove("waist_pitch_deg");
         let old: PlanSpec = serde_json::from_value(before).unwrap();
         assert_eq!(old.options.waist_roll, WaistRoll::Fixed);
         assert_eq!(old.options.waist_roll_limit_deg, None);
+        assert_eq!(old.options.waist_pitch_deg, 0.0);
     }
 }

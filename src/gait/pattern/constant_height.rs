@@ -23,7 +23,7 @@ use crate::gait::output::{
 use crate::gait::robot::kinematics::BodySet;
 use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::{PlanSpec, WaistRoll};
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use std::time::Instant;
 
 /// Period of the decimated waist height trace in the iteration history, s.
@@ -45,6 +45,14 @@ pub fn prepare(model: &Model, spec: &PlanSpec) -> Result<Prepared, PlanError> {
     let mut inputs = LoopInputs::new(model, &timeline, spec.options.dt);
     let bodies = BodySet::new(model)?;
     let sway = sway::solve(&timeline.zmp, spec.options.com_height);
+    let pitch = spec.options.waist_pitch_deg.to_radians();
+    if pitch != 0.0 {
+        // A constant lean about the waist's own y axis after its yaw (intrinsic Z-Y-X,
+        // DESIGN 1), before any roll: part of the fixed inputs, like the roll below.
+        for rot in inputs.waist_rot.iter_mut() {
+            *rot *= UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch);
+        }
+    }
     if spec.options.waist_roll == WaistRoll::UnloadHip {
         // DESIGN 1.4a: the roll is part of the fixed inputs, so the baseline of a
         // straight-leg plan (planned from these same inputs) rolls as the plan does.

@@ -343,3 +343,50 @@ fn turning_gait_rolls_and_plans() {
         assert!(s.waist[4].abs() < 1e-9, "pitch {} at {}", s.waist[4], s.t);
     }
 }
+
+/// `waist_pitch_deg` leans the waist of baseline and plan alike, by both methods,
+/// beside a roll too (intrinsic Z-Y-X: the roll about the leaning waist's own x axis);
+/// the hoap1 plan differs from the upright one; out of [-20, 20] deg is an error
+/// naming the field.
+#[test]
+fn waist_pitch_leans_baseline_and_plan_alike() {
+    let m = hoap1::model();
+    let upright = plan(&m, &spec_with(&m, |_| {}));
+    let spec = spec_with(&m, |o| {
+        o.waist_pitch_deg = Some(5.0);
+        unload(o);
+    });
+    assert_eq!(spec.options.waist_pitch_deg, 5.0);
+    let leaning = plan(&m, &spec);
+    let base = &leaning.baseline.as_ref().unwrap().trajectory;
+    let mut rolled = 0.0f64;
+    for (s, b) in leaning.trajectory.samples.iter().zip(&base.samples) {
+        assert!(
+            (s.waist[4] - 5f64.to_radians()).abs() < 1e-12,
+            "t = {}",
+            s.t
+        );
+        assert!((b.waist[4] - s.waist[4]).abs() < 1e-12, "t = {}", s.t);
+        assert!((b.waist[3] - s.waist[3]).abs() < 1e-12, "t = {}", s.t);
+        rolled = rolled.max(s.waist[3].abs());
+    }
+    assert!(rolled > 5f64.to_radians(), "{}", rolled.to_degrees());
+    let (a, b) = (&upright.metrics, &leaning.metrics);
+    assert!(
+        (a.energy_per_cycle_j.unwrap() - b.energy_per_cycle_j.unwrap()).abs() > 1e-3,
+        "{:?} {:?}",
+        a.energy_per_cycle_j,
+        b.energy_per_cycle_j
+    );
+    assert!(b.zmp_error_max_m <= 3e-3, "{}", b.zmp_error_max_m);
+    let mut r = PlanRequest::default_request();
+    r.method = Some(Method::ConstantHeight);
+    for bad in [20.5, -21.0, f64::NAN] {
+        r.options = Some(PlanOptions {
+            waist_pitch_deg: Some(bad),
+            ..PlanOptions::default()
+        });
+        let text = format!("{:?}", r.resolve(&m).unwrap_err());
+        assert!(text.contains("options.waist_pitch_deg"), "{text}");
+    }
+}

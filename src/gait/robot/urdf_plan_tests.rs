@@ -230,14 +230,8 @@ fn op3_rolls_its_waist_and_still_walks() {
     }
 }
 
-/// Issue 13's physics checks on OP3 (8 steps of 0.03 m; the foot 0.0305 m deep, 0.12
-/// x 0.066 m) and TALOS (its acceptance gait): every knee within the acceleration
-/// limit, every leg joint's jerk within the bound (so OP3's numeric leg IK has no
-/// one-sample jump), the multi-body ZMP error at most 3 mm (see
-/// `pattern::knee_physics_tests`).
-#[test]
-fn op3_and_talos_knees_stop_smoothly() {
-    use crate::gait::pattern::knee_physics_tests::{assert_knee_physics, rotor_energy_share};
+/// OP3 as issue 13 accepts it: the foot 0.0305 m deep, 0.12 x 0.066 m.
+fn op3_acceptance_model() -> (&'static str, Model) {
     use crate::gait::robot::urdf::tests::shared_urdf;
     use crate::gait::robot::urdf::{FootOptions, model_from_urdf};
     let file = "robotis_op3.urdf";
@@ -248,15 +242,79 @@ fn op3_and_talos_knees_stop_smoothly() {
         width: Some(0.066),
         center_offset_x: Some(-0.0001),
     };
-    let op3 = model_from_urdf(file, &shared_urdf(file), &options)
+    let model = model_from_urdf(file, &shared_urdf(file), &options)
         .unwrap_or_else(|e| panic!("{file}: {e}"))
         .model;
+    (file, model)
+}
+
+/// Issue 13's OP3 gait: the default request with 8 steps of 0.03 m.
+fn op3_acceptance_request(op3: &Model) -> crate::request::PlanRequest {
     let mut req = crate::request::PlanRequest::default_request();
     req.robot = Some(op3.name.clone());
     let gait = req.regular_gait_mut().unwrap();
     gait.steps = Some(8);
     gait.step_length = Some(0.03);
-    let spec = req.resolve(&op3).unwrap();
+    req
+}
+
+/// Issue 13's straight spells on OP3's acceptance gait. Upright, OP3's body COM 15 mm
+/// behind its hip line puts its hips 75 % of the way to the front foot at touch-down,
+/// so the landing knee arrives 11 deg bent: one straight spell a stance (1.4 a cycle).
+/// Leaning the waist 7 deg forward, as ROBOTIS's own walking module does
+/// (`hip_pitch_offset`), brings that COM over the hips: the index search keeps both
+/// spells a stance, with the same knee physics and every limit.
+#[test]
+fn op3_leaning_forward_as_robotis_does_keeps_two_straight_spells() {
+    use crate::gait::pattern::knee_physics_tests::assert_knee_physics;
+    let (file, op3) = op3_acceptance_model();
+    let spells = |pitch: f64| {
+        let mut req = op3_acceptance_request(&op3);
+        let mut o = req.options.take().unwrap_or_default();
+        o.waist_pitch_deg = Some(pitch);
+        req.options = Some(o);
+        let spec = req.resolve(&op3).unwrap();
+        let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
+        (spec, out)
+    };
+    let (_, upright) = spells(0.0);
+    let (spec, leaning) = spells(7.0);
+    let m = &leaning.metrics;
+    assert_eq!(m.height_search.as_deref(), Some("index"), "{file}");
+    let (leaning_spells, upright_spells) = (
+        m.knee_straight_spells_per_cycle.unwrap(),
+        upright.metrics.knee_straight_spells_per_cycle.unwrap(),
+    );
+    assert!(
+        leaning_spells >= 2.0,
+        "{file}: {leaning_spells} spells a cycle leaning 7 deg"
+    );
+    assert!(
+        upright_spells < 2.0,
+        "{file}: upright {upright_spells} spells a cycle"
+    );
+    for s in &leaning.trajectory.samples {
+        assert!(
+            (s.waist[4] - 7f64.to_radians()).abs() < 1e-12,
+            "t = {}",
+            s.t
+        );
+    }
+    assert_plans(file, &op3, &leaning);
+    let o = &spec.options;
+    assert_knee_physics(file, &op3, o.knee_accel_limit, o.knee_jerk_limit, &leaning);
+}
+
+/// Issue 13's physics checks on OP3 (8 steps of 0.03 m; the foot 0.0305 m deep, 0.12
+/// x 0.066 m) and TALOS (its acceptance gait): every knee within the acceleration
+/// limit, every leg joint's jerk within the bound (so OP3's numeric leg IK has no
+/// one-sample jump), the multi-body ZMP error at most 3 mm (see
+/// `pattern::knee_physics_tests`).
+#[test]
+fn op3_and_talos_knees_stop_smoothly() {
+    use crate::gait::pattern::knee_physics_tests::{assert_knee_physics, rotor_energy_share};
+    let (file, op3) = op3_acceptance_model();
+    let spec = op3_acceptance_request(&op3).resolve(&op3).unwrap();
     let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
     let o = &spec.options;
     assert_knee_physics(file, &op3, o.knee_accel_limit, o.knee_jerk_limit, &out);
