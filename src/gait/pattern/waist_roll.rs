@@ -78,7 +78,8 @@ pub struct RollPlan {
 }
 
 /// The roll at every sample of `inputs` (rad; 0 outside single support), for a waist
-/// roll limit `limit` (rad). `inputs.waist_rot` must not roll yet (yaw and the constant pitch only).
+/// roll limit `limit` (rad). `inputs.waist_rot` must not roll yet (yaw and the
+/// constant pitch only).
 ///
 /// Per single support phase the window is the run of samples around the phase's
 /// middle where the swing leg reaches its foot from the straight-stance waist with the

@@ -346,12 +346,12 @@ fn turning_gait_rolls_and_plans() {
 
 /// `waist_pitch_deg` leans the waist of baseline and plan alike, by both methods,
 /// beside a roll too (intrinsic Z-Y-X: the roll about the leaning waist's own x axis);
-/// the hoap1 plan differs from the upright one; out of [-20, 20] deg is an error
-/// naming the field.
+/// the hoap1 plan differs from the upright one that rolls alike; out of [-20, 20] deg
+/// is an error naming the field.
 #[test]
 fn waist_pitch_leans_baseline_and_plan_alike() {
     let m = hoap1::model();
-    let upright = plan(&m, &spec_with(&m, |_| {}));
+    let upright = plan(&m, &spec_with(&m, unload));
     let spec = spec_with(&m, |o| {
         o.waist_pitch_deg = Some(5.0);
         unload(o);

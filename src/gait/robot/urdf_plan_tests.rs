@@ -268,7 +268,7 @@ fn op3_acceptance_request(op3: &Model) -> crate::request::PlanRequest {
 fn op3_leaning_forward_as_robotis_does_keeps_two_straight_spells() {
     use crate::gait::pattern::knee_physics_tests::assert_knee_physics;
     let (file, op3) = op3_acceptance_model();
-    let spells = |pitch: f64| {
+    let planned = |pitch: f64| {
         let mut req = op3_acceptance_request(&op3);
         let mut o = req.options.take().unwrap_or_default();
         o.waist_pitch_deg = Some(pitch);
@@ -277,8 +277,8 @@ fn op3_leaning_forward_as_robotis_does_keeps_two_straight_spells() {
         let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
         (spec, out)
     };
-    let (_, upright) = spells(0.0);
-    let (spec, leaning) = spells(7.0);
+    let (_, upright) = planned(0.0);
+    let (spec, leaning) = planned(7.0);
     let m = &leaning.metrics;
     assert_eq!(m.height_search.as_deref(), Some("index"), "{file}");
     let (leaning_spells, upright_spells) = (
