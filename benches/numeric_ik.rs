@@ -1,5 +1,7 @@
 //! Cost of one warm-started numeric leg IK solve (the planner's per-sample case) on the
-//! ROBOTIS OP3 (offset hip axes) and on TALOS, against the analytic solver on TALOS.
+//! ROBOTIS OP3 (its hip yaw axis 0.1 mm off the hip centre) and on TALOS, against the
+//! analytic solver on both (on OP3 with its passes following the hip centre about the
+//! yaw axis, which is what the planner runs).
 //!
 //! `cargo bench --bench numeric_ik`
 
@@ -84,16 +86,18 @@ fn bench(c: &mut Criterion) {
             },
         );
     }
-    let traj = trajectory(&talos);
-    c.bench_function("analytic_leg_ik_talos_per_solve_x1000", |b| {
-        b.iter(|| {
-            let mut acc = 0.0;
-            for (w, a) in &traj {
-                acc += leg_ik(&talos, Side::Left, w, a).q[3];
-            }
-            black_box(acc)
-        })
-    });
+    for (name, model) in [("op3", &op3), ("talos", &talos)] {
+        let traj = trajectory(model);
+        c.bench_function(&format!("analytic_leg_ik_{name}_per_solve_x1000"), |b| {
+            b.iter(|| {
+                let mut acc = 0.0;
+                for (w, a) in &traj {
+                    acc += leg_ik(model, Side::Left, w, a).q[3];
+                }
+                black_box(acc)
+            })
+        });
+    }
 }
 
 criterion_group!(benches, bench);

@@ -943,6 +943,7 @@ pub(crate) mod test_robot {
                 axis_sign: [1.0; 6],
                 foot_link: parent,
                 hip_in_base: Vector3::new(0.0, s * HIP_Y, 0.0),
+                hip_yaw_offset: Vector3::zeros(),
                 thigh: THIGH,
                 shank: SHANK,
                 analytic_ik: true,

@@ -234,6 +234,7 @@ pub fn model() -> Model {
             axis_sign: [1.0; 6],
             foot_link: parent,
             hip_in_base: Vector3::new(0.0, hip_y, -PELVIS_TO_HIP_YAW - HIP_YAW_TO_HIP_CENTER),
+            hip_yaw_offset: Vector3::zeros(),
             thigh: THIGH,
             shank: SHANK,
             analytic_ik: true,

@@ -108,6 +108,15 @@ pub struct LegTrigSolution {
 /// `acos` or `sin_cos`), and only the five entries of M that the angles need are
 /// formed (the same solution as the rotation product to rounding; a unit test
 /// compares the two).
+///
+/// Where the hip centre is off the yaw axis (`LegChain::hip_yaw_offset`), it turns
+/// with the yaw q1 about that axis: the solution is then the fixed point of solving
+/// from the hip centre at the last pass's q1, which moves the hip by at most the offset
+/// times the change in q1. Each pass shrinks the hip centre's error by a factor that
+/// grows with the offset (measured: 4e-5 on OP3's 0.1 mm, whose error goes 4e-5 m,
+/// 1e-9 m, 5e-14 m; 1.4e-3 on a 3.5 mm offset of a 0.4 m leg), so two to six passes
+/// meet the forward kinematics to rounding. At q1 = 0, and on a leg whose hip axes
+/// meet, the first solve stands.
 pub fn leg_ik_trig(
     model: &Model,
     side: Side,
@@ -115,8 +124,46 @@ pub fn leg_ik_trig(
     ankle: &Isometry3<f64>,
 ) -> LegTrigSolution {
     let leg = model.leg(side);
+    let hip0 = hip_position(leg, waist);
+    let mut sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip0);
+    let o = leg.hip_yaw_offset;
+    if o == Vector3::zeros() {
+        return sol;
+    }
+    // The hip centre's displacement from where it is at q1 = 0 (base frame), as the
+    // last solution was solved for.
+    let mut shift = Vector3::zeros();
+    let tolerance = HIP_YAW_TOLERANCE_SHARE * leg.length();
+    for _ in 0..HIP_YAW_PASSES {
+        // Canonical q1 (about +z of the base): the model's sine times its axis sign.
+        let (c1, s1) = (sol.trig.cos[0], leg.axis_sign[0] * sol.trig.sin[0]);
+        let next = Vector3::new(c1 * o.x - s1 * o.y, s1 * o.x + c1 * o.y, o.z) - o;
+        if (next - shift).norm() <= tolerance {
+            break;
+        }
+        shift = next;
+        let hip = hip0 + waist.rotation.transform_vector(&shift);
+        sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip);
+    }
+    sol
+}
+
+/// Fixed-point passes at most of [`leg_ik_trig`] about an offset hip yaw axis.
+const HIP_YAW_PASSES: usize = 12;
+
+/// Where [`leg_ik_trig`]'s passes stop: the hip centre would move by at most this
+/// share of the leg length (2e-14 m on OP3); at q1 = 0 the first solution stands.
+const HIP_YAW_TOLERANCE_SHARE: f64 = 1e-13;
+
+/// [`leg_ik_trig`] with the hip centre at `hip` (world), m.
+#[inline]
+fn leg_ik_trig_from_hip(
+    leg: &LegChain,
+    waist: &Isometry3<f64>,
+    ankle: &Isometry3<f64>,
+    hip: &Vector3<f64>,
+) -> LegTrigSolution {
     let (l1, l2) = (leg.thigh, leg.shank);
-    let hip = hip_position(leg, waist);
     let r = ankle
         .rotation
         .inverse_transform_vector(&(hip - ankle.translation.vector));

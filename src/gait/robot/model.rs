@@ -120,15 +120,23 @@ pub struct LegChain {
     pub axis_sign: [f64; 6],
     /// The link whose frame sits at the ankle joint centre (child of the ankle roll joint).
     pub foot_link: usize,
-    /// Hip joint centre (where the hip axes meet) in the base frame at q = 0, m.
+    /// Hip joint centre (where the hip roll and pitch axes meet) in the base frame at
+    /// q = 0, m.
     pub hip_in_base: Vector3<f64>,
+    /// The hip centre's offset from the hip yaw axis (perpendicular to it, base frame
+    /// at q = 0), m: zero where the three hip axes meet in one point. Otherwise the
+    /// hip centre turns about the yaw axis with the yaw joint, and the analytic IK
+    /// follows it ([`crate::gait::robot::kinematics::leg_ik_trig`]); OP3's is 0.1 mm
+    /// forward.
+    pub hip_yaw_offset: Vector3<f64>,
     /// Hip to knee, m (the paper's L1).
     pub thigh: f64,
     /// Knee to ankle, m (the paper's L2).
     pub shank: f64,
-    /// True when the hip axes meet in one point, the knee and ankle axes are parallel
-    /// to the hip pitch axis and the thigh and shank are straight lines through the
-    /// axes: the analytic 6-DOF leg IK applies. Otherwise the numeric solver is used.
+    /// True when the hip roll and pitch axes meet in one point within a small
+    /// `hip_yaw_offset` of the yaw axis, the knee and ankle axes are parallel to the
+    /// hip pitch axis and the thigh and shank are straight lines through the axes: the
+    /// analytic 6-DOF leg IK applies. Otherwise the numeric solver is used.
     pub analytic_ik: bool,
 }
 

@@ -528,6 +528,12 @@ const SLOT_NAMES: [&str; 6] = [
 /// Tolerance for "the axes meet" and "the leg is straight" in the analytic-IK test, m.
 const GEOMETRY_TOL: f64 = 1e-6;
 
+/// The largest offset of the hip centre from the hip yaw axis, as a share of the leg
+/// length, at which the analytic leg IK applies: it follows the hip centre about the
+/// axis by fixed-point passes, each shrinking the error by 1.4e-3 at 0.875 % of the
+/// leg, so its 12 passes are ample (OP3's 0.1 mm is 0.05 % of its 0.22 m leg).
+const MAX_HIP_YAW_OFFSET_SHARE: f64 = 0.01;
+
 /// Builds a [`Model`] named `name` from URDF text. The stages, each a function below:
 /// parse the elements, order the tree, the links' masses and inertias, the joints,
 /// the rigid-body checks, the legs (their joints, coupled joints locked, foot frames
@@ -1740,7 +1746,20 @@ fn leg_chain(
         s == slots
     };
     let hip_to_ankle = ankle - hip;
-    let yaw_offset = point_line_distance(&hip, &point(yaw), &axis(yaw));
+    // The hip centre's offset from the yaw axis: zero within the geometry tolerance,
+    // else followed by the analytic IK up to `MAX_HIP_YAW_OFFSET_SHARE` of the leg.
+    let hip_yaw_offset = {
+        let (p, u) = (point(yaw), axis(yaw));
+        let w = hip - p;
+        let off = w - u * u.dot(&w);
+        if off.norm() < GEOMETRY_TOL {
+            Vector3::zeros()
+        } else {
+            off
+        }
+    };
+    let yaw_offset = hip_yaw_offset.norm();
+    let max_yaw_offset = MAX_HIP_YAW_OFFSET_SHARE * (thigh + shank);
     let roll_pitch_gap =
         match closest_points(&point(roll), &axis(roll), &point(pitch), &axis(pitch)) {
             Some((a, b)) => (a - b).norm(),
@@ -1752,11 +1771,17 @@ fn leg_chain(
         && (hip_to_ankle.norm() - thigh - shank).abs() < GEOMETRY_TOL;
     let analytic_ik = tilted.is_empty()
         && in_order
-        && yaw_offset < GEOMETRY_TOL
+        && yaw_offset <= max_yaw_offset
         && roll_pitch_gap < GEOMETRY_TOL
         && ankle_gap < GEOMETRY_TOL
         && foot_upright
         && straight;
+    if analytic_ik && yaw_offset > 0.0 {
+        warnings.push(format!(
+            "{} leg: the hip yaw axis is {yaw_offset:.2e} m from the hip centre, which turns about it with the yaw; the analytic IK follows it",
+            side.name()
+        ));
+    }
     if !analytic_ik {
         let mut why = Vec::new();
         if !tilted.is_empty() {
@@ -1765,9 +1790,9 @@ fn leg_chain(
         if !in_order {
             why.push("the joints are not in the order yaw, roll, pitch, knee, ankle pitch, ankle roll along the chain".into());
         }
-        if yaw_offset >= GEOMETRY_TOL || roll_pitch_gap >= GEOMETRY_TOL {
+        if yaw_offset > max_yaw_offset || roll_pitch_gap >= GEOMETRY_TOL {
             why.push(format!(
-                "the hip axes do not meet in one point (yaw axis {yaw_offset:.2e} m from the hip centre, roll and pitch axes {roll_pitch_gap:.2e} m apart)"
+                "the hip axes do not meet in one point (yaw axis {yaw_offset:.2e} m from the hip centre, at most {max_yaw_offset:.2e} m; roll and pitch axes {roll_pitch_gap:.2e} m apart)"
             ));
         }
         if ankle_gap >= GEOMETRY_TOL {
@@ -1797,6 +1822,7 @@ fn leg_chain(
         axis_sign,
         foot_link,
         hip_in_base: hip,
+        hip_yaw_offset,
         thigh,
         shank,
         analytic_ik,

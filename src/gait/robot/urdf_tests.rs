@@ -111,8 +111,14 @@ fn op3_imports_as_the_readme_lists() {
             (h - Vector3::new(0.0001, side.sign() * 0.035, -0.0285)).norm() < 1e-9,
             "{h}"
         );
-        // The 0.1 mm hip offset rules the analytic IK out.
-        assert!(!leg.analytic_ik);
+        // The yaw axis is 0.1 mm behind the hip centre: the analytic IK follows the
+        // centre about it (see `an_offset_hip_yaw_axis_keeps_the_analytic_ik_exact`).
+        assert!(
+            (leg.hip_yaw_offset - Vector3::new(0.0001, 0.0, 0.0)).norm() < 1e-9,
+            "{}",
+            leg.hip_yaw_offset
+        );
+        assert!(leg.analytic_ik);
         // foot frame moved 0.0241 m forward to the ankle centre, below the hip
         let mut data = Data::new(m);
         forward_kinematics(m, &mut data, &Isometry3::identity(), &m.home);
@@ -740,6 +746,89 @@ pub(crate) fn permuted_hip_biped() -> String {
                   r#"<joint name="l_hr" type="revolute"><parent link="l_hy_link"/><child link="l_hr_link"/><origin xyz="0 0 0"/><axis xyz="0 1 0"/>"#, 1)
         .replacen(r#"<joint name="l_hp" type="revolute"><parent link="l_hr_link"/><child link="l_hp_link"/><origin xyz="0 0 0"/><axis xyz="0 1 0"/>"#,
                   r#"<joint name="l_hp" type="revolute"><parent link="l_hr_link"/><child link="l_hp_link"/><origin xyz="0 0 0"/><axis xyz="1 0 0"/>"#, 1)
+}
+
+/// The largest foot pose miss (m, rad) of the analytic leg IK over bent-knee poses
+/// of both legs: waist rolled and pitched, the foot yawed up to 0.4 rad against it
+/// (where the hip centre turns with the hip yaw) and displaced about the hip.
+fn analytic_ik_miss(m: &Model) -> (f64, f64) {
+    use crate::gait::robot::kinematics::{hip_position, leg_ik};
+    use crate::gait::robot::model::rpy;
+    use crate::gait::robot::numeric_ik::foot_pose_miss;
+    let mut worst = (0.0f64, 0.0f64);
+    for side in Side::BOTH {
+        let len = m.leg(side).length();
+        for (roll, pitch) in [(0.0, 0.0), (0.1, -0.05), (-0.08, 0.12)] {
+            let waist =
+                Isometry3::from_parts(Translation3::new(0.01, 0.0, len), rpy(roll, pitch, 0.0));
+            let hip = hip_position(m.leg(side), &waist);
+            for yaw in [-0.4, 0.0, 0.3] {
+                for (dx, dy) in [(-0.15, 0.0), (0.0, 0.08), (0.2, -0.1)] {
+                    let ankle = Isometry3::from_parts(
+                        Translation3::new(hip.x + dx * len, hip.y + dy * len, hip.z - 0.85 * len),
+                        rpy(0.0, 0.0, yaw),
+                    );
+                    let sol = leg_ik(m, side, &waist, &ankle);
+                    assert!(!sol.knee_straight);
+                    let (dp, dr) = foot_pose_miss(m, side, &waist, &ankle, &sol.q);
+                    worst = (worst.0.max(dp), worst.1.max(dr));
+                }
+            }
+        }
+    }
+    worst
+}
+
+/// OP3's hip yaw axis is 0.1 mm off its hip centre, which turns about it with the
+/// yaw; the analytic IK follows it and meets the forward kinematics of the URDF chain
+/// to rounding. Solved from the hip centre of q = 0 alone it would miss the foot by
+/// up to the offset times the yaw (40 um at 0.4 rad). A synthetic leg takes offsets
+/// up to 1 % of its length; beyond, the numeric IK, with the reason.
+#[test]
+fn an_offset_hip_yaw_axis_keeps_the_analytic_ik_exact() {
+    let op3 = import_shared("robotis_op3.urdf").model;
+    let (dp, dr) = analytic_ik_miss(&op3);
+    assert!(
+        dp < 1e-10 && dr < 1e-10,
+        "OP3 misses by {dp:.2e} m, {dr:.2e} rad"
+    );
+    let mut fixed_hip = op3.clone();
+    for leg in fixed_hip.legs.iter_mut() {
+        leg.hip_yaw_offset = Vector3::zeros();
+    }
+    let (dp, _) = analytic_ik_miss(&fixed_hip);
+    assert!(dp > 1e-5, "without following the hip centre: {dp:.2e} m");
+
+    // The left hip roll joint 3.5 mm ahead of the yaw axis, 0.875 % of the 0.4 m leg.
+    let hip_roll = r#"<joint name="l_hr" type="revolute"><parent link="l_hy_link"/><child link="l_hr_link"/><origin xyz="0 0 0"/>"#;
+    let offset = |x: &str| hip_roll.replace(r#"xyz="0 0 0""#, &format!(r#"xyz="{x} 0 0""#));
+    let imp = import(&biped_with(&offset("0.0035"), hip_roll)).unwrap();
+    assert!(
+        imp.warnings
+            .iter()
+            .any(|w| w.contains("left leg: the hip yaw axis is 3.50e-3 m from the hip centre")),
+        "{:?}",
+        imp.warnings
+    );
+    let m = imp.model;
+    assert!(m.leg(Side::Left).analytic_ik);
+    assert!((m.leg(Side::Left).hip_yaw_offset.x - 0.0035).abs() < 1e-12);
+    let (dp, dr) = analytic_ik_miss(&m);
+    assert!(
+        dp < 1e-10 && dr < 1e-10,
+        "3.5 mm offset: misses by {dp:.2e} m, {dr:.2e} rad"
+    );
+    let imp = import(&biped_with(&offset("0.005"), hip_roll)).unwrap();
+    assert!(!imp.model.leg(Side::Left).analytic_ik);
+    assert!(imp.model.leg(Side::Right).analytic_ik);
+    assert!(
+        imp.warnings
+            .iter()
+            .any(|w| w.contains("left leg uses the numeric IK")
+                && w.contains("5.00e-3 m from the hip centre")),
+        "{:?}",
+        imp.warnings
+    );
 }
 
 #[test]

@@ -45,7 +45,7 @@ async fn upload_then_plan_list_and_restart() {
     assert_eq!(v["version"], 1);
     assert!((v["total_mass_kg"].as_f64().unwrap() - 3.147).abs() < 5e-4);
     assert_eq!(v["legs"]["left"]["joints"][3], "l_knee");
-    assert_eq!(v["legs"]["left"]["analytic_ik"], false);
+    assert_eq!(v["legs"]["left"]["analytic_ik"], true);
     assert!(
         v["warnings"]
             .as_array()
