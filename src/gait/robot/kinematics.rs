@@ -125,11 +125,18 @@ pub fn leg_ik_trig(
 ) -> LegTrigSolution {
     let leg = model.leg(side);
     let hip0 = hip_position(leg, waist);
-    let mut sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip0);
     let o = leg.hip_yaw_offset;
     if o == Vector3::zeros() {
-        return sol;
+        return leg_ik_trig_from_hip(leg, waist, ankle, &hip0, false);
     }
+    // Reach (Eq. 21) is judged from the hip centre at q1 = 0, as the waist's height
+    // bound (`max_waist_z`) and the numeric IK judge it, so that the clamp's straight
+    // knee is straight here too: the turned centre differs by at most the offset times
+    // q1 (1e-6 m on OP3 turning), which a straight knee leaves as a miss of the foot
+    // along the leg.
+    let hip_ankle = (hip0 - ankle.translation.vector).norm();
+    let straight = hip_ankle >= leg.length();
+    let mut sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip0, straight);
     // The hip centre's displacement from where it is at q1 = 0 (base frame), as the
     // last solution was solved for.
     let mut shift = Vector3::zeros();
@@ -143,8 +150,10 @@ pub fn leg_ik_trig(
         }
         shift = next;
         let hip = hip0 + waist.rotation.transform_vector(&shift);
-        sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip);
+        sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip, straight);
     }
+    sol.knee_straight = straight;
+    sol.hip_ankle_distance = hip_ankle;
     sol
 }
 
@@ -155,13 +164,15 @@ const HIP_YAW_PASSES: usize = 12;
 /// share of the leg length (2e-14 m on OP3); at q1 = 0 the first solution stands.
 const HIP_YAW_TOLERANCE_SHARE: f64 = 1e-13;
 
-/// [`leg_ik_trig`] with the hip centre at `hip` (world), m.
+/// [`leg_ik_trig`] with the hip centre at `hip` (world), m; `straight` makes the knee
+/// straight whatever the distance (Eq. 21 decided elsewhere).
 #[inline]
 fn leg_ik_trig_from_hip(
     leg: &LegChain,
     waist: &Isometry3<f64>,
     ankle: &Isometry3<f64>,
     hip: &Vector3<f64>,
+    straight: bool,
 ) -> LegTrigSolution {
     let (l1, l2) = (leg.thigh, leg.shank);
     let r = ankle
@@ -172,8 +183,12 @@ fn leg_ik_trig_from_hip(
     // reach, c < -1, the knee is straight). cos q4 = -c and sin q4 = sqrt((1 - c)(1 +
     // c)) (the product form keeps its precision near the straight knee, c -> -1).
     let c_raw = (l1 * l1 + l2 * l2 - l * l) / (2.0 * l1 * l2);
-    let knee_straight = c_raw <= -1.0;
-    let c = c_raw.clamp(-1.0, 1.0);
+    let knee_straight = straight || c_raw <= -1.0;
+    let c = if straight {
+        -1.0
+    } else {
+        c_raw.clamp(-1.0, 1.0)
+    };
     let (s4, c4) = (((1.0 - c) * (1.0 + c)).sqrt(), -c);
     let (bx, by) = (l1 + l2 * c4, l2 * s4);
     let h = (r.y * r.y + r.z * r.z).sqrt();

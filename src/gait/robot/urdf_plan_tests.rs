@@ -197,7 +197,8 @@ fn nao_walks_straight_legged_or_says_its_coupled_hip_is_in_the_way() {
     }
 }
 
-/// A URDF robot (numeric leg IK) with `waist_roll: unload_hip` (DESIGN 1.4a): OP3 on
+/// A URDF robot (its analytic leg IK following the hip centre about the offset yaw
+/// axis) with `waist_roll: unload_hip` (DESIGN 1.4a): OP3 on
 /// its scaled gait rolls its waist towards the stance leg, still plans (converged, ZMP
 /// margin, limits), keeps the multi-body ZMP error within 3 mm, and its rolling
 /// baseline rolls as the plan does.
@@ -256,6 +257,58 @@ fn op3_acceptance_request(op3: &Model) -> crate::request::PlanRequest {
     gait.steps = Some(8);
     gait.step_length = Some(0.03);
     req
+}
+
+/// OP3 turning 0.1 rad a step by the index search: the hip yaw turns OP3's hip
+/// centre about its yaw axis 0.1 mm away, and the analytic IK follows it, so every
+/// foot takes its commanded pose (a bent leg within 1e-9 m and rad; a straight one,
+/// the Eq. 21 clamp, within 1e-5 m along the leg, where reach is judged from the hip
+/// centre at q1 = 0 as the waist's height bound judges it: judged from the turned
+/// centre, the clamp's straight leg was 1e-6 m beyond reach and the plan failed).
+#[test]
+fn op3_turns_by_the_index_search_with_its_analytic_ik() {
+    use crate::gait::robot::model::{Side, rpy};
+    use crate::gait::robot::numeric_ik::foot_pose_miss;
+    use nalgebra::{Isometry3, Translation3};
+    let (file, op3) = op3_acceptance_model();
+    assert!(Side::BOTH.iter().all(|&s| op3.leg(s).analytic_ik));
+    let mut req = op3_acceptance_request(&op3);
+    req.regular_gait_mut().unwrap().turn_per_step = Some(0.1);
+    let spec = req.resolve(&op3).unwrap();
+    let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
+    assert_plans(file, &op3, &out);
+    assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
+    let pose = |p: &[f64; 6]| {
+        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rpy(p[3], p[4], p[5]))
+    };
+    let (mut yaw, mut bent, mut straight) = (0.0f64, (0.0f64, 0.0f64), 0.0f64);
+    for s in &out.trajectory.samples {
+        let waist = pose(&s.waist);
+        for side in Side::BOTH {
+            let leg = op3.leg(side);
+            let q: [f64; 6] = std::array::from_fn(|k| s.q[leg.q_indices[k]]);
+            yaw = yaw.max(q[0].abs());
+            let foot = pose(match side {
+                Side::Left => &s.feet.left,
+                Side::Right => &s.feet.right,
+            });
+            let (dp, dr) = foot_pose_miss(&op3, side, &waist, &foot, &q);
+            if leg.axis_sign[3] * q[3] > 1e-6 {
+                bent = (bent.0.max(dp), bent.1.max(dr));
+            } else {
+                straight = straight.max(dp);
+            }
+        }
+    }
+    assert!(yaw > 0.03, "{file}: hip yaw up to {yaw} rad");
+    assert!(
+        bent.0 < 1e-9 && bent.1 < 1e-9,
+        "{file}: bent legs miss by {bent:?}"
+    );
+    assert!(
+        straight < 1e-5,
+        "{file}: straight legs miss by {straight} m"
+    );
 }
 
 /// Issue 13's straight spells on OP3's acceptance gait. Upright, OP3's body COM 15 mm
