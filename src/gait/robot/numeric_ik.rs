@@ -1,5 +1,6 @@
-//! Numeric leg inverse kinematics for legs the analytic solution does not fit (offset
-//! hip axes as on the ROBOTIS OP3, NAO's tilted and coupled hip yaw-pitch joint):
+//! Numeric leg inverse kinematics for legs the analytic solution does not fit (hip
+//! roll and pitch axes that do not meet, a hip yaw axis more than 1 % of the leg off
+//! the hip centre, NAO's tilted and coupled hip yaw-pitch joint):
 //! damped least squares on the 6x6 leg Jacobian, with joint limits and the paper's
 //! stretched-knee approximation (Eq. 21).
 //!

@@ -145,7 +145,9 @@ fn out_of_reach_targets_give_a_straight_knee_and_the_nearest_pose() {
                 // the ankle sits on the hip-target line at the leg's length
                 let expect = hip.coords + dir * reach;
                 let off = (reached.translation.vector - expect).norm();
-                let tol = if leg.analytic_ik { 1e-9 } else { 2e-4 }; // OP3: 0.1 mm hip offset
+                // (hip yaw 0: OP3's hip centre, 0.1 mm off its yaw axis, is where it is
+                // at q = 0, from which reach is judged)
+                let tol = 1e-9;
                 assert!(
                     off < tol,
                     "{file} {side:?}: ankle {off:.2e} m from the nearest point"

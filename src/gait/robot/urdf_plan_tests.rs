@@ -360,8 +360,8 @@ fn op3_leaning_forward_as_robotis_does_keeps_two_straight_spells() {
 
 /// Issue 13's physics checks on OP3 (8 steps of 0.03 m; the foot 0.0305 m deep, 0.12
 /// x 0.066 m) and TALOS (its acceptance gait): every knee within the acceleration
-/// limit, every leg joint's jerk within the bound (so OP3's numeric leg IK has no
-/// one-sample jump), the multi-body ZMP error at most 3 mm (see
+/// limit, every leg joint's jerk within the bound (so no leg IK solution jumps for
+/// one sample), the multi-body ZMP error at most 3 mm (see
 /// `pattern::knee_physics_tests`).
 #[test]
 fn op3_and_talos_knees_stop_smoothly() {
