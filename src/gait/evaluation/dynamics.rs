@@ -30,7 +30,7 @@ use crate::gait::output::{
     FeetPoses, LimitKind, Metrics, PerLeg, PlanError, Sample, Support, Trajectory,
 };
 use crate::gait::robot::model::{
-    Data, GRAVITY, JointKind, Model, Side, center_of_gravity, forward_kinematics, rpy,
+    Data, GRAVITY, JointKind, Model, Side, center_of_gravity, forward_kinematics, pose_xyz_rpy,
 };
 use nalgebra::{Isometry3, Vector2, Vector3};
 use std::collections::BTreeMap;
@@ -420,10 +420,7 @@ pub fn base_motion(traj: &Trajectory, i: usize) -> BaseMotion {
     let s = &traj.samples;
     let n = s.len();
     let dt = traj.dt;
-    let pose = |k: usize| {
-        let w = &s[k].waist;
-        Isometry3::from_parts(Vector3::new(w[0], w[1], w[2]).into(), rpy(w[3], w[4], w[5]))
-    };
+    let pose = |k: usize| pose_xyz_rpy(&s[k].waist);
     let p = |k: usize| pose(k).translation.vector;
     // world-frame rotation vector from k to k + 1, rad
     let turn = |k: usize| (pose(k + 1).rotation * pose(k).rotation.inverse()).scaled_axis();
@@ -459,12 +456,11 @@ pub fn base_motion(traj: &Trajectory, i: usize) -> BaseMotion {
 /// World sole centres `[left, right]` from a sample's ankle poses.
 pub fn sole_centres(model: &Model, feet: &FeetPoses) -> [Vector3<f64>; 2] {
     [feet.left, feet.right].map(|f| {
-        let pose =
-            Isometry3::from_parts(Vector3::new(f[0], f[1], f[2]).into(), rpy(f[3], f[4], f[5]));
-        pose.transform_point(
-            &Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth).into(),
-        )
-        .coords
+        pose_xyz_rpy(&f)
+            .transform_point(
+                &Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth).into(),
+            )
+            .coords
     })
 }
 
@@ -996,10 +992,7 @@ pub(crate) mod test_robot {
             let qdd: Vec<f64> = (0..nq)
                 .map(|k| (qp[k] - 2.0 * q[k] + qm[k]) / (dt * dt))
                 .collect();
-            let base = Isometry3::from_parts(
-                Translation3::new(waist[0], waist[1], waist[2]),
-                rpy(waist[3], waist[4], waist[5]),
-            );
+            let base = pose_xyz_rpy(&waist);
             let mut d = Data::new(model);
             forward_kinematics(model, &mut d, &base, &q);
             let cog = center_of_gravity(model, &d);

@@ -306,9 +306,8 @@ fn a_tight_tolerance_converges_by_the_index_search() {
 #[test]
 fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
     use crate::gait::robot::kinematics::max_waist_z;
-    use crate::gait::robot::model::rpy;
+    use crate::gait::robot::model::pose_xyz_rpy;
     use crate::gait::tuning::TUNING;
-    use nalgebra::Translation3;
     let (m, spec) = hoap1_spec(|_| {});
     let probe = SearchProbe {
         skip_knee_shaping: true,
@@ -317,21 +316,18 @@ fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
     let out = plan_straight_leg_with(&m, &spec, &mut |_| true, probe).unwrap();
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
     let reported = out.metrics.height_clamp_share.unwrap();
-    let pose = |p: &[f64; 6]| {
-        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rpy(p[3], p[4], p[5]))
-    };
     let samples = &out.trajectory.samples;
     let at_clamp = samples
         .iter()
         .filter(|s| {
-            let rotation = pose(&s.waist).rotation;
+            let rotation = pose_xyz_rpy(&s.waist).rotation;
             let reach = Side::BOTH
                 .iter()
                 .filter(|&&side| s.support.is_stance(side))
                 .filter_map(|&side| {
                     let ankle = match side {
-                        Side::Left => pose(&s.feet.left),
-                        Side::Right => pose(&s.feet.right),
+                        Side::Left => pose_xyz_rpy(&s.feet.left),
+                        Side::Right => pose_xyz_rpy(&s.feet.right),
                     };
                     max_waist_z(&m, side, [s.waist[0], s.waist[1]], &rotation, &ankle)
                 })

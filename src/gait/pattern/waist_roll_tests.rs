@@ -4,10 +4,10 @@
 use crate::gait::output::{PlanOutput, Sample, Support, Trajectory};
 use crate::gait::pattern::straight_leg::plan_straight_leg;
 use crate::gait::robot::hoap1;
-use crate::gait::robot::model::{Data, GRAVITY, Model, Side, forward_kinematics, rpy};
+use crate::gait::robot::model::{Data, GRAVITY, Model, Side, forward_kinematics, pose_xyz_rpy};
 use crate::gait::spec::{Method, PlanSpec, WaistRoll};
 use crate::request::{PlanOptions, PlanRequest};
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::Vector3;
 
 fn spec_with(m: &Model, f: impl FnOnce(&mut PlanOptions)) -> PlanSpec {
     let mut r = PlanRequest::default_request();
@@ -27,7 +27,7 @@ fn plan(m: &Model, spec: &PlanSpec) -> PlanOutput {
 
 fn fk(m: &Model, s: &Sample) -> Data {
     let w = s.waist;
-    let base = Isometry3::from_parts(Translation3::new(w[0], w[1], w[2]), rpy(w[3], w[4], w[5]));
+    let base = pose_xyz_rpy(&w);
     let mut d = Data::new(m);
     forward_kinematics(m, &mut d, &base, &s.q);
     d

@@ -133,7 +133,9 @@ pub fn leg_ik_trig(
     // bound (`max_waist_z`) and the numeric IK judge it, so that the clamp's straight
     // knee is straight here too: the turned centre differs by at most the offset times
     // q1 (1e-6 m on OP3 turning), which a straight knee leaves as a miss of the foot
-    // along the leg.
+    // along the leg. By the distance, as `max_waist_z` builds it, not by the first
+    // solve's law-of-cosines test (c <= -1): the two differ by rounding where the clamp
+    // puts the waist exactly at reach, and OP3 turning then falls back to `reach`.
     let hip_ankle = (hip0 - ankle.translation.vector).norm();
     let straight = hip_ankle >= leg.length();
     let mut sol = leg_ik_trig_from_hip(leg, waist, ankle, &hip0, straight);

@@ -496,6 +496,12 @@ pub fn rpy(roll: f64, pitch: f64, yaw: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(roll, pitch, yaw)
 }
 
+/// The pose written as `[x, y, z, roll, pitch, yaw]` (m, rad; a sample's `waist` and
+/// `feet`, DESIGN 2), its angles read by [`rpy`].
+pub fn pose_xyz_rpy(p: &[f64; 6]) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rpy(p[3], p[4], p[5]))
+}
+
 /// Inertia tensor of a solid box of the given mass and edge lengths, about its centre.
 pub fn box_inertia(mass: f64, x: f64, y: f64, z: f64) -> Matrix3<f64> {
     Matrix3::from_diagonal(&Vector3::new(

@@ -447,8 +447,14 @@ fn closest_points(
 
 /// Distance from point x to the line p + s u (u unit).
 fn point_line_distance(x: &Vector3<f64>, p: &Vector3<f64>, u: &Vector3<f64>) -> f64 {
+    point_line_offset(x, p, u).norm()
+}
+
+/// The offset of point `x` from the line through `p` along the unit `u`: `x` less its
+/// foot on the line, perpendicular to `u`.
+fn point_line_offset(x: &Vector3<f64>, p: &Vector3<f64>, u: &Vector3<f64>) -> Vector3<f64> {
     let w = x - p;
-    (w - u * u.dot(&w)).norm()
+    w - u * u.dot(&w)
 }
 
 fn sorted_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
@@ -1749,9 +1755,7 @@ fn leg_chain(
     // The hip centre's offset from the yaw axis: zero within the geometry tolerance,
     // else followed by the analytic IK up to `MAX_HIP_YAW_OFFSET_SHARE` of the leg.
     let hip_yaw_offset = {
-        let (p, u) = (point(yaw), axis(yaw));
-        let w = hip - p;
-        let off = w - u * u.dot(&w);
+        let off = point_line_offset(&hip, &point(yaw), &axis(yaw));
         if off.norm() < GEOMETRY_TOL {
             Vector3::zeros()
         } else {

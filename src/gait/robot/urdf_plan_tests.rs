@@ -267,9 +267,8 @@ fn op3_acceptance_request(op3: &Model) -> crate::request::PlanRequest {
 /// centre, the clamp's straight leg was 1e-6 m beyond reach and the plan failed).
 #[test]
 fn op3_turns_by_the_index_search_with_its_analytic_ik() {
-    use crate::gait::robot::model::{Side, rpy};
+    use crate::gait::robot::model::{Side, pose_xyz_rpy};
     use crate::gait::robot::numeric_ik::foot_pose_miss;
-    use nalgebra::{Isometry3, Translation3};
     let (file, op3) = op3_acceptance_model();
     assert!(Side::BOTH.iter().all(|&s| op3.leg(s).analytic_ik));
     let mut req = op3_acceptance_request(&op3);
@@ -278,17 +277,14 @@ fn op3_turns_by_the_index_search_with_its_analytic_ik() {
     let out = plan(&op3, &spec, &mut |_| true).unwrap_or_else(|e| panic!("{file}: {e}"));
     assert_plans(file, &op3, &out);
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
-    let pose = |p: &[f64; 6]| {
-        Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rpy(p[3], p[4], p[5]))
-    };
     let (mut yaw, mut bent, mut straight) = (0.0f64, (0.0f64, 0.0f64), 0.0f64);
     for s in &out.trajectory.samples {
-        let waist = pose(&s.waist);
+        let waist = pose_xyz_rpy(&s.waist);
         for side in Side::BOTH {
             let leg = op3.leg(side);
             let q: [f64; 6] = std::array::from_fn(|k| s.q[leg.q_indices[k]]);
             yaw = yaw.max(q[0].abs());
-            let foot = pose(match side {
+            let foot = pose_xyz_rpy(match side {
                 Side::Left => &s.feet.left,
                 Side::Right => &s.feet.right,
             });
