@@ -166,7 +166,8 @@ fn default_spec() -> (gaitplan::gait::Model, gaitplan::gait::PlanSpec) {
 
 fn benches(c: &mut Criterion) {
     let (model, spec) = default_spec();
-    let prep = constant_height::prepare(&model, &spec).unwrap();
+    let prep =
+        constant_height::prepare(&model, &spec, gaitplan::gait::SwingLift::Standard).unwrap();
     let samples = prep.inputs.len() as u64;
 
     {

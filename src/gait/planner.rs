@@ -5,19 +5,73 @@
 use super::output::{PlanError, PlanOutput, ProgressFn};
 use super::pattern::{constant_height, straight_leg};
 use super::robot::model::Model;
-use super::spec::{Method, PlanSpec};
+use super::spec::{Method, PlanSpec, SwingLift, WaistRoll};
+use std::time::Instant;
 
 /// Plans `spec` for `model`. Calls `progress` at least once per outer iteration;
 /// when it returns `false` the plan stops with [`PlanError::Cancelled`].
+///
+/// A rolling plan (`waist_roll: unload_hip`, DESIGN 1.4a) is planned twice, with the
+/// standard swing lift and with the sooner one ([`SwingLift`]): its roll waits for
+/// the swing foot to rise, but a sooner lift also loads the swing leg, which pays on
+/// some robots and not on others. The plan whose energy per cycle is lower is kept
+/// (`metrics.swing_lift` says which); a lift whose plan fails gives way to the other,
+/// and where both fail the standard lift's error is returned. `iterations_run`
+/// counts the iterations of both plans (of the kept one where the other failed, whose
+/// error carries no count), `compute_s` the time of both.
 pub fn plan(
     model: &Model,
     spec: &PlanSpec,
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
-    match spec.method {
-        Method::StraightLeg => straight_leg::plan_straight_leg(model, spec, progress),
-        Method::ConstantHeight => constant_height::plan(model, spec, progress),
+    match spec.options.waist_roll {
+        WaistRoll::Fixed => plan_lifting(model, spec, SwingLift::Standard, progress),
+        WaistRoll::UnloadHip => plan_cheaper_lift(model, spec, progress),
     }
+}
+
+fn plan_lifting(
+    model: &Model,
+    spec: &PlanSpec,
+    swing_lift: SwingLift,
+    progress: &mut ProgressFn,
+) -> Result<PlanOutput, PlanError> {
+    match spec.method {
+        Method::StraightLeg => straight_leg::plan_straight_leg(model, spec, swing_lift, progress),
+        Method::ConstantHeight => constant_height::plan(model, spec, swing_lift, progress),
+    }
+}
+
+fn plan_cheaper_lift(
+    model: &Model,
+    spec: &PlanSpec,
+    progress: &mut ProgressFn,
+) -> Result<PlanOutput, PlanError> {
+    let started = Instant::now();
+    let standard = plan_lifting(model, spec, SwingLift::Standard, progress);
+    if matches!(standard, Err(PlanError::Cancelled)) {
+        return standard;
+    }
+    let sooner = plan_lifting(model, spec, SwingLift::Sooner, progress);
+    let (mut kept, other_run) = match (standard, sooner) {
+        (_, Err(PlanError::Cancelled)) => return Err(PlanError::Cancelled),
+        (Ok(a), Ok(b)) => {
+            let (ea, eb) = (energy(&a), energy(&b));
+            let (runs_a, runs_b) = (a.metrics.iterations_run, b.metrics.iterations_run);
+            if eb < ea { (b, runs_a) } else { (a, runs_b) }
+        }
+        (Ok(a), Err(_)) => (a, 0),
+        (Err(_), Ok(b)) => (b, 0),
+        (Err(e), Err(_)) => return Err(e),
+    };
+    kept.metrics.iterations_run += other_run;
+    kept.metrics.compute_s = started.elapsed().as_secs_f64();
+    Ok(kept)
+}
+
+/// The energy per cycle a plan is judged by, J (+inf where it has none).
+fn energy(out: &PlanOutput) -> f64 {
+    out.metrics.energy_per_cycle_j.unwrap_or(f64::INFINITY)
 }
 
 #[cfg(test)]

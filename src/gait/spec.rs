@@ -82,6 +82,34 @@ impl WaistRoll {
     }
 }
 
+/// How soon a swing foot rises to its swing height. A rolling plan (`waist_roll:
+/// unload_hip`, DESIGN 1.4a) cannot roll before its swing foot has risen, so it is
+/// planned with both lifts and keeps the one with the lower energy per cycle; a
+/// fixed-attitude plan lifts as standard.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SwingLift {
+    /// The foot has risen by the trailing leg's reach deficit within the share u* =
+    /// `TUNING.lift_deficit_share` of the swing (`footsteps::lift_share`).
+    #[default]
+    Standard,
+    /// The same within u* = `TUNING.roll_lift_deficit_share`: the same swing height,
+    /// reached sooner.
+    Sooner,
+}
+
+impl SwingLift {
+    pub const BOTH: [SwingLift; 2] = [SwingLift::Standard, SwingLift::Sooner];
+
+    /// The share u* of the swing within which the foot rises by the reach deficit.
+    pub fn deficit_share(self) -> f64 {
+        match self {
+            SwingLift::Standard => crate::gait::tuning::TUNING.lift_deficit_share,
+            SwingLift::Sooner => crate::gait::tuning::TUNING.roll_lift_deficit_share,
+        }
+    }
+}
+
 /// Smoothing term of the first convergent loop (DESIGN 1.3, step 4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema, Default)]
 #[serde(rename_all = "snake_case")]

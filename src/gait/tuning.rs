@@ -188,6 +188,23 @@ pub struct Tuning {
     /// scaled gait gets a = 0.39; TALOS's default gait and OP3's 0.03 m steps keep the
     /// bump (delta / h about 0.1), so their plans are unchanged.
     pub lift_deficit_share: f64,
+    /// `waist_roll: unload_hip`: the share u* of [`Tuning::lift_deficit_share`] for a
+    /// rolling plan's sooner swing lift (`spec::SwingLift::Sooner`), dimensionless.
+    /// The roll cannot set in before the swing foot has risen by the trailing leg's
+    /// reach deficit plus about hip spacing x sin(roll) (DESIGN 1.4a), so a sooner
+    /// lift to the same swing height lets it roll longer; the planner keeps whichever
+    /// lift's plan costs less (`planner::plan`). Default 0.10, fitted on hoap1's
+    /// default request (`scripts/roll_figures.py hoap1`; middle steps a = 0.25, the
+    /// roll sets in 0.145 s after lift-off instead of 0.23 s): the rolling baseline's
+    /// hip roll energy 32.0 % below the fixed-attitude baseline's (23.8 % with the
+    /// standard lift), the plan's total 33.8 % below the fixed 40 deg baseline (30.8
+    /// %), the hip roll torque at 0.984 of its 3 N m effort limit. At 0.12: 29.4 % and
+    /// 33.5 %; at 0.09: 33.3 % and 34.0 % at 0.987; at 0.08: 34.5 % and 33.7 % at
+    /// 0.992; at 0.05 the plan breaks the effort limit (3.09 N m where the roll sets
+    /// in). OP3's scaled gait at 0.10 breaks its knee's continuous rating (0.823 of
+    /// 0.820 N m RMS) and TALOS's rolls dearer (hip roll energy 3.7 % above the fixed
+    /// one's, against 2.9 % below), so both keep the standard lift.
+    pub roll_lift_deficit_share: f64,
 }
 
 /// The defaults, fitted on hoap1 (see each field of [`Tuning`]).
@@ -227,6 +244,7 @@ pub const TUNING: Tuning = Tuning {
     smooth_waist_softness: 0.006,
     smooth_waist_bound_share: 0.5,
     lift_deficit_share: 0.16,
+    roll_lift_deficit_share: 0.10,
 };
 
 impl Default for Tuning {

@@ -18,7 +18,7 @@
 
 use crate::gait::output::{PlanError, Support};
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{GaitSpec, PlanSpec};
+use crate::gait::spec::{GaitSpec, PlanSpec, SwingLift};
 use nalgebra::Isometry3;
 
 /// A footprint: sole centre and yaw.
@@ -98,6 +98,8 @@ pub struct Timeline {
     pub duration: f64,
     /// Peak sole lift of a swing foot, m.
     pub swing_height: f64,
+    /// How soon the swing feet rise ([`lift_share`]).
+    pub swing_lift: SwingLift,
 }
 
 /// Smooth 0 -> 1 with zero velocity and acceleration at both ends (quintic).
@@ -148,19 +150,19 @@ fn smoothstep5_inverse(s: f64) -> f64 {
 /// ankle is about d = travel / 2 behind the stance ankle; a straight leg spanning d
 /// horizontally stands delta = L - sqrt(L^2 - d^2) below full reach (Eq. 21's cap on
 /// the waist). The share is the one whose rise lifts the foot by delta within the
-/// share `TUNING.lift_deficit_share` u* of the swing: smoothstep5(u* / a) = delta / h,
-/// so a = u* / smoothstep5^-1(min(delta / h, 1)), at most 0.5 (the one-bump profile,
+/// share `lift_by` u* of the swing (`TUNING.lift_deficit_share`, or
+/// `TUNING.roll_lift_deficit_share` for a rolling plan): smoothstep5(u* / a) = delta /
+/// h, so a = u* / smoothstep5^-1(min(delta / h, 1)), at most 0.5 (the one-bump profile,
 /// also where h <= 0 or d >= L). A short step (delta small against h) keeps the bump;
 /// a long step rises sooner.
-pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64) -> f64 {
+pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64, lift_by: f64) -> f64 {
     let d = travel / 2.0;
     if swing_height <= 0.0 || d >= leg_length || d <= 0.0 {
         return 0.5;
     }
     let deficit = leg_length - (leg_length * leg_length - d * d).sqrt();
     let w = smoothstep5_inverse(deficit / swing_height);
-    let u_star = crate::gait::tuning::TUNING.lift_deficit_share;
-    if w * 0.5 <= u_star { 0.5 } else { u_star / w }
+    if w * 0.5 <= lift_by { 0.5 } else { lift_by / w }
 }
 
 fn midpoint(a: &Footprint, b: &Footprint) -> [f64; 2] {
@@ -207,8 +209,12 @@ fn regular_footprints(g: &crate::gait::spec::RegularGaitSpec) -> Vec<Footprint> 
 }
 
 impl Timeline {
-    /// Builds the timeline of `spec` for `model`.
-    pub fn build(model: &Model, spec: &PlanSpec) -> Result<Timeline, PlanError> {
+    /// Builds the timeline of `spec` for `model`, its swings lifting by `swing_lift`.
+    pub fn build(
+        model: &Model,
+        spec: &PlanSpec,
+        swing_lift: SwingLift,
+    ) -> Result<Timeline, PlanError> {
         let o = &spec.options;
         // (footprints, per step: single-support and double-support durations)
         let (footprints, durations, swing_height) = match &spec.gait {
@@ -253,6 +259,7 @@ impl Timeline {
         on[footprints[0].side.index()] = 0;
         on[footprints[1].side.index()] = 1;
         let sweep = o.zmp_sweep;
+        let lift_by = swing_lift.deficit_share();
         let mut phases = Vec::new();
         let mut zmp = Vec::new();
         let mut t = 0.0;
@@ -297,7 +304,7 @@ impl Timeline {
                 duration: ss,
                 on,
                 swing_to: Some(fi),
-                lift_share: lift_share(model.leg(swing).length(), travel, swing_height),
+                lift_share: lift_share(model.leg(swing).length(), travel, swing_height, lift_by),
             });
             zmp.push(ZmpPiece::linear(t, ss, start, end));
             t += ss;
@@ -326,6 +333,7 @@ impl Timeline {
             zmp,
             duration: t,
             swing_height,
+            swing_lift,
         })
     }
 
@@ -495,7 +503,7 @@ mod tests {
     #[test]
     fn default_timeline_is_22_s_and_feet_end_side_by_side() {
         let (m, s) = spec(0.0);
-        let tl = Timeline::build(&m, &s).unwrap();
+        let tl = Timeline::build(&m, &s, SwingLift::Standard).unwrap();
         assert!((tl.duration - 22.0).abs() < 1e-12);
         assert_eq!(tl.footprints.len(), 12);
         let (a, b) = (tl.footprints[10], tl.footprints[11]);
@@ -510,7 +518,7 @@ mod tests {
     fn zmp_reference_is_continuous_and_inside_support() {
         for turn in [0.0, 0.2] {
             let (m, s) = spec(turn);
-            let tl = Timeline::build(&m, &s).unwrap();
+            let tl = Timeline::build(&m, &s, SwingLift::Standard).unwrap();
             for w in tl.zmp.windows(2) {
                 let end = w[0].eval(w[0].duration);
                 let start = w[1].eval(0.0);
@@ -533,7 +541,7 @@ mod tests {
     #[test]
     fn swing_foot_is_smooth_and_flat() {
         let (m, s) = spec(0.1);
-        let tl = Timeline::build(&m, &s).unwrap();
+        let tl = Timeline::build(&m, &s, SwingLift::Standard).unwrap();
         let ph = tl.phases.iter().find(|p| p.swing_to.is_some()).unwrap();
         let mut h = 0;
         let dt = 1e-4;
@@ -556,13 +564,13 @@ mod tests {
     #[test]
     fn lift_share_lifts_the_reach_deficit_at_its_share_of_the_swing() {
         let (l, travel, h) = (0.2, 0.16, 0.02);
-        let a = lift_share(l, travel, h);
+        let u_star = crate::gait::tuning::TUNING.lift_deficit_share;
+        let a = lift_share(l, travel, h, u_star);
         let deficit = l - (l * l - 0.08_f64 * 0.08).sqrt();
         assert!(a < 0.5, "{a}");
-        let u_star = crate::gait::tuning::TUNING.lift_deficit_share;
         assert!((h * lift_profile(u_star, a) - deficit).abs() < 1e-9);
-        assert_eq!(lift_share(l, 0.02, h), 0.5);
-        assert_eq!(lift_share(l, travel, 0.0), 0.5);
+        assert_eq!(lift_share(l, 0.02, h, u_star), 0.5);
+        assert_eq!(lift_share(l, travel, 0.0, u_star), 0.5);
         // Zero at both ends, 1 on the plateau, and no jump in the acceleration where
         // each ramp meets the plateau: its second difference either side is near 0.
         assert_eq!(lift_profile(0.0, a), 0.0);

@@ -5,7 +5,7 @@ use crate::gait::output::{PlanOutput, Sample, Support, Trajectory};
 use crate::gait::pattern::straight_leg::plan_straight_leg;
 use crate::gait::robot::hoap1;
 use crate::gait::robot::model::{Data, GRAVITY, Model, Side, forward_kinematics, pose_xyz_rpy};
-use crate::gait::spec::{Method, PlanSpec, WaistRoll};
+use crate::gait::spec::{Method, PlanSpec, SwingLift, WaistRoll};
 use crate::request::{PlanOptions, PlanRequest};
 use nalgebra::Vector3;
 
@@ -21,8 +21,10 @@ fn unload(o: &mut PlanOptions) {
     o.waist_roll = Some(WaistRoll::UnloadHip);
 }
 
+/// The plan of `spec` as the service makes it (a rolling plan keeps the cheaper of
+/// its two swing lifts, `planner::plan`).
 fn plan(m: &Model, spec: &PlanSpec) -> PlanOutput {
-    plan_straight_leg(m, spec, &mut |_| true).unwrap()
+    crate::gait::planner::plan(m, spec, &mut |_| true).unwrap()
 }
 
 fn fk(m: &Model, s: &Sample) -> Data {
@@ -257,7 +259,7 @@ fn waist_roll_and_its_limit_change_the_plan() {
     let ch = |f: fn(&mut PlanOptions)| {
         let mut spec = spec_with(&m, f);
         spec.method = Method::ConstantHeight;
-        crate::gait::pattern::constant_height::plan(&m, &spec, &mut |_| true).unwrap()
+        crate::gait::planner::plan(&m, &spec, &mut |_| true).unwrap()
     };
     let fixed = ch(|_| {});
     let rolled = ch(unload);
@@ -371,13 +373,18 @@ fn waist_pitch_leans_baseline_and_plan_alike() {
         rolled = rolled.max(s.waist[3].abs());
     }
     assert!(rolled > 5f64.to_radians(), "{}", rolled.to_degrees());
-    let (a, b) = (&upright.metrics, &leaning.metrics);
-    assert!(
-        (a.energy_per_cycle_j.unwrap() - b.energy_per_cycle_j.unwrap()).abs() > 1e-3,
-        "{:?} {:?}",
-        a.energy_per_cycle_j,
-        b.energy_per_cycle_j
-    );
+    // The legs take the lean: the joint angles differ from the upright plan's by
+    // about the lean somewhere (the hip pitch). (Their energies per cycle need not:
+    // with the sooner swing lift both plans take, they differ by 7e-5 J.)
+    let dq = upright
+        .trajectory
+        .samples
+        .iter()
+        .zip(&leaning.trajectory.samples)
+        .flat_map(|(u, l)| u.q.iter().zip(&l.q).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max);
+    assert!(dq > 0.5 * 5f64.to_radians(), "{dq} rad");
+    let b = &leaning.metrics;
     assert!(b.zmp_error_max_m <= 3e-3, "{}", b.zmp_error_max_m);
     let mut r = PlanRequest::default_request();
     r.method = Some(Method::ConstantHeight);
@@ -389,4 +396,59 @@ fn waist_pitch_leans_baseline_and_plan_alike() {
         let text = format!("{:?}", r.resolve(&m).unwrap_err());
         assert!(text.contains("options.waist_pitch_deg"), "{text}");
     }
+}
+
+/// A rolling plan's swing lift (DESIGN 1.4a, `planner::plan`). Its roll waits for the
+/// swing foot to rise; on hoap1 the sooner lift lets it set in earlier after each
+/// lift-off, and the plan is cheaper so, which makes the planner keep it: the kept
+/// plan is the sooner lift's, bit for bit, its iterations counted with the other
+/// plan's. With it the rolling baseline's hip roll energy is at least 30 % below the
+/// fixed-attitude baseline's (issue 16; with the standard lift it is 23.8 % below).
+/// A fixed-attitude plan lifts as standard.
+#[test]
+fn a_rolling_plan_keeps_the_cheaper_swing_lift() {
+    let m = hoap1::model();
+    let spec = spec_with(&m, unload);
+    let lifted = |lift| plan_straight_leg(&m, &spec, lift, &mut |_| true).unwrap();
+    let (standard, sooner) = (lifted(SwingLift::Standard), lifted(SwingLift::Sooner));
+    let energy = |o: &PlanOutput| o.metrics.energy_per_cycle_j.unwrap();
+    assert!(
+        energy(&sooner) < energy(&standard),
+        "sooner {} J, standard {} J",
+        energy(&sooner),
+        energy(&standard)
+    );
+    let kept = plan(&m, &spec);
+    assert_eq!(kept.metrics.swing_lift, SwingLift::Sooner);
+    assert_eq!(standard.metrics.swing_lift, SwingLift::Standard);
+    assert_eq!(kept.trajectory, sooner.trajectory);
+    assert_eq!(
+        kept.metrics.iterations_run,
+        standard.metrics.iterations_run + sooner.metrics.iterations_run
+    );
+    // The roll sets in sooner: more of single support is rolled by more than 1 deg
+    // (0.72 against 0.62; in mid-walk the roll starts 0.145 s after lift-off, not
+    // 0.23 s).
+    let rolled = |o: &PlanOutput| {
+        let s = &o.trajectory.samples;
+        s.iter()
+            .filter(|x| x.waist[3].abs() > 1f64.to_radians())
+            .count() as f64
+            / s.iter().filter(|x| x.support != Support::Double).count() as f64
+    };
+    assert!(
+        rolled(&sooner) > rolled(&standard) + 0.05,
+        "rolled share of single support: sooner {}, standard {}",
+        rolled(&sooner),
+        rolled(&standard)
+    );
+    let fixed = plan(&m, &spec_with(&m, |_| {}));
+    assert_eq!(fixed.metrics.swing_lift, SwingLift::Standard);
+    let hip_roll_energy = |o: &PlanOutput| {
+        let joints = o.metrics.baseline.as_ref().unwrap();
+        let joints = joints.joint_energy_per_cycle_j.as_ref().unwrap();
+        joints["l_hip_roll"] + joints["r_hip_roll"]
+    };
+    let (r, f) = (hip_roll_energy(&kept), hip_roll_energy(&fixed));
+    assert!(r <= 0.7 * f, "rolling baseline {r} J, fixed baseline {f} J");
 }

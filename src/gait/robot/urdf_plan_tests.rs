@@ -201,7 +201,8 @@ fn nao_walks_straight_legged_or_says_its_coupled_hip_is_in_the_way() {
 /// axis) with `waist_roll: unload_hip` (DESIGN 1.4a): OP3 on
 /// its scaled gait rolls its waist towards the stance leg, still plans (converged, ZMP
 /// margin, limits), keeps the multi-body ZMP error within 3 mm, and its rolling
-/// baseline rolls as the plan does.
+/// baseline rolls as the plan does. It keeps the standard swing lift
+/// (`planner::plan`): with the sooner one its knee drive cannot carry the swing.
 #[test]
 fn op3_rolls_its_waist_and_still_walks() {
     let file = "robotis_op3.urdf";
@@ -228,6 +229,21 @@ fn op3_rolls_its_waist_and_still_walks() {
             "{file}: t = {}",
             a.t
         );
+    }
+    use crate::gait::spec::SwingLift;
+    assert_eq!(m.swing_lift, SwingLift::Standard);
+    let sooner = crate::gait::pattern::straight_leg::plan_straight_leg(
+        &model,
+        &spec,
+        SwingLift::Sooner,
+        &mut |_| true,
+    );
+    match sooner {
+        Err(PlanError::Drive { joint, rating, .. }) => {
+            assert!(joint.ends_with("knee"), "{joint}");
+            assert_eq!(rating, crate::gait::output::DriveRating::RmsTorque);
+        }
+        other => panic!("{file}: the sooner lift: {:?}", other.map(|o| o.metrics)),
     }
 }
 
