@@ -3,6 +3,7 @@
 //! ([`straight_leg`]) plans that first, as its baseline, and starts from it.
 
 use super::output::{PlanError, PlanOutput, ProgressFn};
+use super::pattern::footsteps::Timeline;
 use super::pattern::{constant_height, straight_leg};
 use super::robot::model::Model;
 use super::spec::{Method, PlanSpec, SwingLift, WaistRoll};
@@ -15,10 +16,11 @@ use std::time::Instant;
 /// standard swing lift and with the sooner one ([`SwingLift`]): its roll waits for
 /// the swing foot to rise, but a sooner lift also loads the swing leg, which pays on
 /// some robots and not on others. The plan whose energy per cycle is lower is kept
-/// (`metrics.swing_lift` says which); a lift whose plan fails gives way to the other,
-/// and where both fail the standard lift's error is returned. `iterations_run`
-/// counts the iterations of both plans (of the kept one where the other failed, whose
-/// error carries no count), `compute_s` the time of both.
+/// (`metrics.swing_lift` says which; where both lifts swing alike, the standard one
+/// is planned only). A lift whose plan fails gives way to the other, and where both
+/// fail the standard lift's error is returned. `iterations_run` counts the
+/// iterations of both plans (of the kept one where the other failed, whose error
+/// carries no count), `compute_s` the time of both.
 pub fn plan(
     model: &Model,
     spec: &PlanSpec,
@@ -49,7 +51,7 @@ fn plan_cheaper_lift(
 ) -> Result<PlanOutput, PlanError> {
     let started = Instant::now();
     let standard = plan_lifting(model, spec, SwingLift::Standard, progress);
-    if matches!(standard, Err(PlanError::Cancelled)) {
+    if matches!(standard, Err(PlanError::Cancelled)) || lifts_alike(model, spec) {
         return standard;
     }
     let sooner = plan_lifting(model, spec, SwingLift::Sooner, progress);
@@ -67,6 +69,16 @@ fn plan_cheaper_lift(
     kept.metrics.iterations_run += other_run;
     kept.metrics.compute_s = started.elapsed().as_secs_f64();
     Ok(kept)
+}
+
+/// Whether both lifts swing alike (short steps keep the one-bump profile either way,
+/// `footsteps::lift_share`), so the sooner one would plan the same again.
+fn lifts_alike(model: &Model, spec: &PlanSpec) -> bool {
+    let phases = |lift| Timeline::build(model, spec, lift).map(|t| t.phases);
+    matches!(
+        (phases(SwingLift::Standard), phases(SwingLift::Sooner)),
+        (Ok(a), Ok(b)) if a == b
+    )
 }
 
 /// The energy per cycle a plan is judged by, J (+inf where it has none).
@@ -152,5 +164,40 @@ mod tests {
             .unwrap();
         let out = plan(&hoap1::model(), &spec, &mut |_| true).unwrap();
         assert!(out.metrics.motor_peak_torque_ratio.unwrap() <= 1.0);
+    }
+
+    /// A rolling plan whose steps are too short for the two lifts to differ (both keep
+    /// the one-bump profile) is planned once, with the standard lift.
+    #[test]
+    fn a_rolling_plan_of_short_steps_is_planned_once() {
+        let m = hoap1::model();
+        let mut r = PlanRequest::default_request();
+        r.regular_gait_mut().unwrap().step_length = Some(0.01);
+        r.options = Some(crate::request::PlanOptions {
+            waist_roll: Some(WaistRoll::UnloadHip),
+            ..Default::default()
+        });
+        let spec = r.resolve(&m).unwrap();
+        let once =
+            straight_leg::plan_straight_leg(&m, &spec, SwingLift::Standard, &mut |_| true).unwrap();
+        let mut calls = 0;
+        let kept = plan(&m, &spec, &mut |_| {
+            calls += 1;
+            true
+        })
+        .unwrap();
+        assert_eq!(kept.metrics.swing_lift, SwingLift::Standard);
+        assert_eq!(kept.trajectory, once.trajectory);
+        assert_eq!(kept.metrics.iterations_run, once.metrics.iterations_run);
+        assert!(kept.metrics.waist_roll_max_deg > 5.0);
+        // and the default steps differ, so they are planned with both
+        r.regular_gait_mut().unwrap().step_length = None;
+        let mut twice = 0;
+        let spec = r.resolve(&m).unwrap();
+        let _ = plan(&m, &spec, &mut |_| {
+            twice += 1;
+            true
+        });
+        assert!(twice > calls, "{twice} progress calls against {calls}");
     }
 }

@@ -99,7 +99,13 @@ pub enum SwingLift {
 }
 
 impl SwingLift {
-    pub const BOTH: [SwingLift; 2] = [SwingLift::Standard, SwingLift::Sooner];
+    /// The wire name (`"standard"`, `"sooner"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            SwingLift::Standard => "standard",
+            SwingLift::Sooner => "sooner",
+        }
+    }
 
     /// The share u* of the swing within which the foot rises by the reach deficit.
     pub fn deficit_share(self) -> f64 {

@@ -134,10 +134,12 @@ pub struct Tuning {
     /// `waist_roll: unload_hip`, the envelope shape: half-width of the box means of
     /// the smooth lower envelope that makes the roll from its per-sample bound (the
     /// swing leg's reach), share of the robot's pendulum time sqrt(L / g). Default
-    /// 0.175 (hoap1: 0.025 s; its default request at roll limit 20 deg, `gaitplan
-    /// sweep --roll-limits 0,20`: the straight-leg plan's energy 30.8 % below the
-    /// fixed-attitude 40 deg baseline and the rolling baseline's hip roll energy 23.8 %
-    /// below the fixed one's, against 27.3 % and 20.0 % with the plateau shape alone;
+    /// 0.175 (hoap1: 0.025 s; its default request at roll limit 20 deg with the
+    /// standard swing lift, `gaitplan sweep --roll-limits 0,20` before
+    /// [`Tuning::roll_lift_deficit_share`]: the straight-leg plan's energy 30.8 %
+    /// below the fixed-attitude 40 deg baseline and the rolling baseline's hip roll
+    /// energy 23.8 % below the fixed one's, against 27.3 % and 20.0 % with the plateau
+    /// shape alone;
     /// at 0.02 s, 31.9 % and 25.0 %, but the hip roll torque peaks at 2.94 N m of its
     /// 3 N m effort limit where the roll sets in; at 0.01 s the plan breaks that limit,
     /// 3.03 N m. TALOS, 6 steps, 35 deg baseline: at 0.025 s the envelope rolls more
