@@ -1,6 +1,7 @@
 //! The entry point: [`plan`] dispatches a [`PlanSpec`] to the planning of its method.
 //! Constant height ([`constant_height`]) is the paper's Section II; straight leg
-//! ([`straight_leg`]) plans that first, as its baseline, and starts from it.
+//! ([`straight_leg`]) plans that first, as its baseline, and starts from it. A rolling
+//! plan (DESIGN 1.4a) is planned with both swing lifts and keeps the cheaper.
 
 use super::output::{PlanError, PlanOutput, ProgressFn};
 use super::pattern::footsteps::Timeline;

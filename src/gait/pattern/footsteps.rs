@@ -150,11 +150,11 @@ fn smoothstep5_inverse(s: f64) -> f64 {
 /// ankle is about d = travel / 2 behind the stance ankle; a straight leg spanning d
 /// horizontally stands delta = L - sqrt(L^2 - d^2) below full reach (Eq. 21's cap on
 /// the waist). The share is the one whose rise lifts the foot by delta within the
-/// share `lift_by` u* of the swing (`TUNING.lift_deficit_share`, or
-/// `TUNING.roll_lift_deficit_share` for a rolling plan): smoothstep5(u* / a) = delta /
-/// h, so a = u* / smoothstep5^-1(min(delta / h, 1)), at most 0.5 (the one-bump profile,
-/// also where h <= 0 or d >= L). A short step (delta small against h) keeps the bump;
-/// a long step rises sooner.
+/// share u* = `lift_by` of the swing (`SwingLift::deficit_share`: the sooner lift of
+/// a rolling plan has a smaller u*): smoothstep5(u* / a) = delta / h, so a = u* /
+/// smoothstep5^-1(min(delta / h, 1)), at most 0.5 (the one-bump profile, also where
+/// h <= 0 or d >= L). A short step (delta small against h) keeps the bump; a long
+/// step rises sooner.
 pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64, lift_by: f64) -> f64 {
     let d = travel / 2.0;
     if swing_height <= 0.0 || d >= leg_length || d <= 0.0 {
