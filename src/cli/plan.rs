@@ -226,11 +226,21 @@ fn summary(robot: &str, method: Method, out: &PlanOutput) -> String {
         .iterations
         .first()
         .map_or(f64::NAN, |r| r.zmp_error_rms_m);
+    // DESIGN 1.4a: which swing lift a rolling plan kept (both were planned).
+    let roll = if m.waist_roll_max_deg > 0.0 {
+        format!(
+            "  waist roll up to {:.2} deg, swing lift {} (the cheaper of two)\n",
+            m.waist_roll_max_deg,
+            m.swing_lift.name()
+        )
+    } else {
+        String::new()
+    };
     format!(
         "{robot}, {method:?}: {} samples, {:.2} s of walking, planned in {:.3} s\n  \
          {} iterations ({:?}); ZMP error RMS {:.3} mm (iteration 0: {:.3} mm), max {:.3} mm; \
          ZMP at least {:.1} mm inside the support polygon\n  \
-         waist height {:.4}..{:.4} m; smallest stance-knee bend {:.1} deg\n",
+         waist height {:.4}..{:.4} m; smallest stance-knee bend {:.1} deg\n{roll}",
         m.samples,
         m.duration_s,
         m.compute_s,
@@ -414,5 +424,32 @@ mod tests {
         let rows: Vec<&str> = lines.collect();
         assert_eq!(rows.len(), out.trajectory.samples.len());
         assert!(rows.iter().all(|r| r.split(',').count() == header.len()));
+    }
+
+    /// The summary names a rolling plan's largest roll and the swing lift it kept, and
+    /// says nothing of either at fixed attitude.
+    #[test]
+    fn summary_names_a_rolling_plans_swing_lift() {
+        let m = hoap1::model();
+        let mut req = PlanRequest::default_request();
+        req.method = Some(Method::ConstantHeight);
+        req.regular_gait_mut().unwrap().steps = Some(2);
+        let fixed = req.resolve(&m).unwrap();
+        req.options = Some(crate::request::PlanOptions {
+            waist_roll: Some(crate::gait::spec::WaistRoll::UnloadHip),
+            ..Default::default()
+        });
+        let rolling = req.resolve(&m).unwrap();
+        let text = |spec: &crate::gait::spec::PlanSpec| {
+            let out = planner::plan(&m, spec, &mut |_| true).unwrap();
+            (summary("hoap1", spec.method, &out), out.metrics.swing_lift)
+        };
+        let (f, _) = text(&fixed);
+        assert!(!f.contains("swing lift"), "{f}");
+        let (r, lift) = text(&rolling);
+        assert!(
+            r.contains(&format!("swing lift {}", lift.name())) && r.contains("waist roll up to"),
+            "{r}"
+        );
     }
 }
