@@ -139,12 +139,12 @@ pub struct Tuning {
     /// [`Tuning::roll_lift_deficit_share`]: the straight-leg plan's energy 30.8 %
     /// below the fixed-attitude 40 deg baseline and the rolling baseline's hip roll
     /// energy 23.8 % below the fixed one's, against 27.3 % and 20.0 % with the plateau
-    /// shape alone;
-    /// at 0.02 s, 31.9 % and 25.0 %, but the hip roll torque peaks at 2.94 N m of its
-    /// 3 N m effort limit where the roll sets in; at 0.01 s the plan breaks that limit,
-    /// 3.03 N m. TALOS, 6 steps, 35 deg baseline: at 0.025 s the envelope rolls more
-    /// than the plateau but costs 8.5 % more hip roll energy than the fixed attitude;
-    /// at its own 0.047 s the plateau makes the roll, 2.9 % below).
+    /// shape alone; at 0.02 s, 31.9 % and 25.0 %, but the hip roll torque peaks at 2.94
+    /// N m of its 3 N m effort limit where the roll sets in; at 0.01 s the plan breaks
+    /// that limit, 3.03 N m. With the sooner lift, 0.15 and 0.13 make the sooner plan
+    /// the dearer one. TALOS, 6 steps, 35 deg baseline: at 0.025 s the envelope rolls
+    /// more than the plateau but costs 8.5 % more hip roll energy than the fixed
+    /// attitude; at its own 0.047 s the plateau makes the roll, 2.9 % below).
     pub roll_smoothing: f64,
     /// Passes of the knee limiter per iteration (limit every knee, move the waist; a
     /// moved waist bends the other knee too). Default 8.
