@@ -22,7 +22,10 @@
 //! - `straight_leg/plan_100_iterations/steps=4|20`: the same at other walk lengths, so a
 //!   reader sees the cost per sample-iteration stay flat: linear in samples x iterations;
 //! - `straight_leg/default_plan`: the default straight-leg plan, converged, with its
-//!   baseline (aim < 0.22 s).
+//!   baseline (aim < 0.22 s);
+//! - `straight_leg/unload_hip_plan`: the same with `waist_roll: unload_hip`, which
+//!   plans it with both swing lifts and keeps the cheaper (DESIGN 1.4a), so about
+//!   twice the default plan.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use gaitplan::gait::pattern::constant_height;
@@ -150,6 +153,15 @@ fn straight_leg_benches(c: &mut Criterion) {
         b.iter(|| {
             let out = planner::plan(&model, &default, &mut |_| true).unwrap();
             assert!(out.metrics.baseline.is_some());
+            black_box(out.metrics.iterations)
+        })
+    });
+    let mut rolling = default.clone();
+    rolling.options.waist_roll = gaitplan::gait::spec::WaistRoll::UnloadHip;
+    g.bench_function("unload_hip_plan", |b| {
+        b.iter(|| {
+            let out = planner::plan(&model, &rolling, &mut |_| true).unwrap();
+            assert!(out.metrics.waist_roll_max_deg > 5.0);
             black_box(out.metrics.iterations)
         })
     });
