@@ -404,13 +404,18 @@ mod tests {
         );
     }
 
-    #[test]
-    fn csv_has_a_column_per_joint_and_a_row_per_sample() {
-        let m = hoap1::model();
+    /// The default request as a constant-height plan of 2 steps (a short plan).
+    fn two_step_constant_height() -> PlanRequest {
         let mut req = PlanRequest::default_request();
         req.method = Some(Method::ConstantHeight);
         req.regular_gait_mut().unwrap().steps = Some(2);
-        let spec = req.resolve(&m).unwrap();
+        req
+    }
+
+    #[test]
+    fn csv_has_a_column_per_joint_and_a_row_per_sample() {
+        let m = hoap1::model();
+        let spec = two_step_constant_height().resolve(&m).unwrap();
         let out = planner::plan(&m, &spec, &mut |_| true).unwrap();
         let mut buf = Vec::new();
         write_csv(&out.trajectory, &mut buf).unwrap();
@@ -431,9 +436,7 @@ mod tests {
     #[test]
     fn summary_names_a_rolling_plans_swing_lift() {
         let m = hoap1::model();
-        let mut req = PlanRequest::default_request();
-        req.method = Some(Method::ConstantHeight);
-        req.regular_gait_mut().unwrap().steps = Some(2);
+        let mut req = two_step_constant_height();
         let fixed = req.resolve(&m).unwrap();
         req.options = Some(crate::request::PlanOptions {
             waist_roll: Some(crate::gait::spec::WaistRoll::UnloadHip),
