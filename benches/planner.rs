@@ -24,7 +24,7 @@
 //! - `straight_leg/default_plan`: the default straight-leg plan, converged, with its
 //!   baseline (aim < 0.22 s);
 //! - `straight_leg/unload_hip_plan`: the same with `waist_roll: unload_hip`, which
-//!   plans it with both swing lifts and keeps the cheaper (DESIGN 1.4a), so about
+//!   plans it with both swing paths and keeps the cheaper (DESIGN 1.4a), so about
 //!   twice the default plan.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -179,7 +179,7 @@ fn default_spec() -> (gaitplan::gait::Model, gaitplan::gait::PlanSpec) {
 fn benches(c: &mut Criterion) {
     let (model, spec) = default_spec();
     let prep =
-        constant_height::prepare(&model, &spec, gaitplan::gait::SwingLift::Standard).unwrap();
+        constant_height::prepare(&model, &spec, gaitplan::gait::SwingPath::Standard).unwrap();
     let samples = prep.inputs.len() as u64;
 
     {

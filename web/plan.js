@@ -236,8 +236,8 @@ const METRIC_ROWS = [
   ["KTI mean", "kti_mean", "", 1, 3, true],
   ["Smallest stance-knee bend", "knee_bend_min_deg", "deg", 1, 2, false],
   ["Largest waist roll", "waist_roll_max_deg", "deg", 1, 2, false],
-  // DESIGN 1.4a: a rolling plan keeps the cheaper of two swing lifts
-  ["Swing lift", "swing_lift", "", null, 0, false],
+  // DESIGN 1.4a: a rolling plan keeps the cheaper of two swing paths
+  ["Swing path", "swing_path", "", null, 0, false],
   ["Stance time with knee straight", "knee_straight_fraction", "%", 100, 1, false],
   ["Straight-knee spells per cycle", "knee_straight_spells_per_cycle", "", 1, 2, false],
   ["Waist height min", "waist_height_min_m", "mm", 1000, 1, false],

@@ -226,12 +226,12 @@ fn summary(robot: &str, method: Method, out: &PlanOutput) -> String {
         .iterations
         .first()
         .map_or(f64::NAN, |r| r.zmp_error_rms_m);
-    // DESIGN 1.4a: which swing lift a rolling plan kept (both were planned).
+    // DESIGN 1.4a: which swing path a rolling plan kept (both were planned).
     let roll = if m.waist_roll_max_deg > 0.0 {
         format!(
-            "  waist roll up to {:.2} deg, swing lift {} (the cheaper of two)\n",
+            "  waist roll up to {:.2} deg, swing path {} (the cheaper of two)\n",
             m.waist_roll_max_deg,
-            m.swing_lift.name()
+            m.swing_path.name()
         )
     } else {
         String::new()
@@ -431,10 +431,10 @@ mod tests {
         assert!(rows.iter().all(|r| r.split(',').count() == header.len()));
     }
 
-    /// The summary names a rolling plan's largest roll and the swing lift it kept, and
+    /// The summary names a rolling plan's largest roll and the swing path it kept, and
     /// says nothing of either at fixed attitude.
     #[test]
-    fn summary_names_a_rolling_plans_swing_lift() {
+    fn summary_names_a_rolling_plans_swing_path() {
         let m = hoap1::model();
         let mut req = two_step_constant_height();
         let fixed = req.resolve(&m).unwrap();
@@ -445,13 +445,13 @@ mod tests {
         let rolling = req.resolve(&m).unwrap();
         let text = |spec: &crate::gait::spec::PlanSpec| {
             let out = planner::plan(&m, spec, &mut |_| true).unwrap();
-            (summary("hoap1", spec.method, &out), out.metrics.swing_lift)
+            (summary("hoap1", spec.method, &out), out.metrics.swing_path)
         };
         let (f, _) = text(&fixed);
-        assert!(!f.contains("swing lift"), "{f}");
-        let (r, lift) = text(&rolling);
+        assert!(!f.contains("swing path"), "{f}");
+        let (r, path) = text(&rolling);
         assert!(
-            r.contains(&format!("swing lift {}", lift.name())) && r.contains("waist roll up to"),
+            r.contains(&format!("swing path {}", path.name())) && r.contains("waist roll up to"),
             "{r}"
         );
     }

@@ -9,7 +9,7 @@ use super::sweep::{Figures, parse_degree_list, plan_metrics, saving_percent};
 use super::table::render;
 use crate::gait::output::Metrics;
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{Method, SwingLift, WaistRoll};
+use crate::gait::spec::{Method, SwingPath, WaistRoll};
 use crate::request::{PlanOptions, PlanRequest};
 use serde::Serialize;
 
@@ -37,8 +37,8 @@ pub struct RollRow {
     pub waist_roll_limit_deg: f64,
     /// The largest roll the plan reached, deg.
     pub waist_roll_max_deg: Option<f64>,
-    /// The swing lift the plan kept (a rolling plan keeps the cheaper, DESIGN 1.4a).
-    pub swing_lift: Option<SwingLift>,
+    /// The swing path the plan kept (a rolling plan keeps the cheaper, DESIGN 1.4a).
+    pub swing_path: Option<SwingPath>,
     /// The straight knees against this plan's own (rolling) baseline.
     #[serde(flatten)]
     pub figures: Option<Figures>,
@@ -119,7 +119,7 @@ pub fn sweep_roll(model: &Model, req: &PlanRequest, limits: &[f64]) -> RollSweep
                 RollRow {
                     waist_roll_limit_deg: limit,
                     waist_roll_max_deg: Some(m.waist_roll_max_deg),
-                    swing_lift: Some(m.swing_lift),
+                    swing_path: Some(m.swing_path),
                     figures: Figures::of(&m),
                     total_vs_fixed_baseline_pct: saving_percent(fixed_energy, m.energy_per_cycle_j),
                     baseline_hip_roll_energy_j: base_hip,
@@ -130,7 +130,7 @@ pub fn sweep_roll(model: &Model, req: &PlanRequest, limits: &[f64]) -> RollSweep
             Err(e) => RollRow {
                 waist_roll_limit_deg: limit,
                 waist_roll_max_deg: None,
-                swing_lift: None,
+                swing_path: None,
                 figures: None,
                 total_vs_fixed_baseline_pct: None,
                 baseline_hip_roll_energy_j: None,
@@ -152,7 +152,7 @@ pub fn human(report: &RollSweepReport) -> String {
     let header: Vec<String> = [
         "roll limit (deg)",
         "largest roll (deg)",
-        "swing lift",
+        "swing path",
         "base (J)",
         "straight (J)",
         "knee saving",
@@ -172,7 +172,7 @@ pub fn human(report: &RollSweepReport) -> String {
             vec![
                 format!("{:.2}", r.waist_roll_limit_deg),
                 num(r.waist_roll_max_deg, 2),
-                r.swing_lift.map_or("-".into(), |l| l.name().into()),
+                r.swing_path.map_or("-".into(), |l| l.name().into()),
                 num(e.and_then(|e| e.baseline), 2),
                 num(e.and_then(|e| e.straight_leg), 2),
                 pct(e.and_then(|e| e.saving_pct)),

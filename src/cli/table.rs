@@ -422,7 +422,7 @@ mod tests {
             zmp_margin_min_m: 0.03,
             knee_bend_min_deg: 1.5,
             waist_roll_max_deg: 0.0,
-            swing_lift: Default::default(),
+            swing_path: Default::default(),
             knee_straight_fraction: Some(0.25),
             knee_straight_spells_per_cycle: Some(2.0),
             waist_height_min_m: 0.25,

@@ -2,7 +2,7 @@
 //! DESIGN section 2, progress reports and errors. Units: SI (m, s, rad, N m, W, J).
 
 use super::robot::model::Side;
-use super::spec::SwingLift;
+use super::spec::SwingPath;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use utoipa::ToSchema;
@@ -176,10 +176,12 @@ pub struct Metrics {
     /// fixed attitude).
     #[serde(default)]
     pub waist_roll_max_deg: f64,
-    /// How soon the swing feet rose: `sooner` where a rolling plan was cheaper so
-    /// (DESIGN 1.4a), else `standard`.
-    #[serde(default)]
-    pub swing_lift: SwingLift,
+    /// The swing feet's path: `unload_hip` (lifting sooner, passing the stance foot
+    /// closer) where a rolling plan was cheaper so (DESIGN 1.4a), else `standard`.
+    /// (Plans stored before the rename say `swing_lift`, and `sooner` for a rolling
+    /// path that only lifted sooner: they read as `swing_path: unload_hip`.)
+    #[serde(default, alias = "swing_lift")]
+    pub swing_path: SwingPath,
     /// Share of stance time with the stance knee within 2 deg of straight.
     pub knee_straight_fraction: Option<f64>,
     /// Spells under 2 deg separated by bends over 5 deg, per leg, mean per cycle.

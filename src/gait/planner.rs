@@ -1,25 +1,26 @@
 //! The entry point: [`plan`] dispatches a [`PlanSpec`] to the planning of its method.
 //! Constant height ([`constant_height`]) is the paper's Section II; straight leg
 //! ([`straight_leg`]) plans that first, as its baseline, and starts from it. A rolling
-//! plan (DESIGN 1.4a) is planned with both swing lifts and keeps the cheaper.
+//! plan (DESIGN 1.4a) is planned with both swing paths and keeps the cheaper.
 
 use super::output::{PlanError, PlanOutput, ProgressFn};
 use super::pattern::footsteps::Timeline;
 use super::pattern::{constant_height, straight_leg};
 use super::robot::model::Model;
-use super::spec::{Method, PlanSpec, SwingLift, WaistRoll};
+use super::spec::{Method, PlanSpec, SwingPath, WaistRoll};
 use std::time::Instant;
 
 /// Plans `spec` for `model`. Calls `progress` at least once per outer iteration;
 /// when it returns `false` the plan stops with [`PlanError::Cancelled`].
 ///
 /// A rolling plan (`waist_roll: unload_hip`, DESIGN 1.4a) is planned twice, with the
-/// standard swing lift and with the sooner one ([`SwingLift`]): its roll waits for
-/// the swing foot to rise, but a sooner lift also loads the swing leg, which pays on
-/// some robots and not on others. The plan whose energy per cycle is lower is kept
-/// (`metrics.swing_lift` says which; where both lifts swing alike, the standard one
-/// is planned only). A lift whose plan fails gives way to the other, and where both
-/// fail the standard lift's error is returned. `iterations_run` counts the
+/// standard swing path and with the one made for the roll ([`SwingPath`]: it lifts
+/// sooner and passes the stance foot closer): the roll waits for the swing foot to
+/// rise, but a sooner lift also loads the swing leg, which pays on some robots and
+/// not on others. The plan whose energy per cycle is lower is kept
+/// (`metrics.swing_path` says which; where both paths are alike, the standard one is
+/// planned only). A path whose plan fails gives way to the other, and where both
+/// fail the standard path's error is returned. `iterations_run` counts the
 /// iterations of both plans (of the kept one where the other failed, whose error
 /// carries no count), `compute_s` the time of both.
 pub fn plan(
@@ -28,35 +29,35 @@ pub fn plan(
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
     match spec.options.waist_roll {
-        WaistRoll::Fixed => plan_lifting(model, spec, SwingLift::Standard, progress),
-        WaistRoll::UnloadHip => plan_cheaper_lift(model, spec, progress),
+        WaistRoll::Fixed => plan_swinging(model, spec, SwingPath::Standard, progress),
+        WaistRoll::UnloadHip => plan_cheaper_swing(model, spec, progress),
     }
 }
 
-fn plan_lifting(
+fn plan_swinging(
     model: &Model,
     spec: &PlanSpec,
-    swing_lift: SwingLift,
+    swing_path: SwingPath,
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
     match spec.method {
-        Method::StraightLeg => straight_leg::plan_straight_leg(model, spec, swing_lift, progress),
-        Method::ConstantHeight => constant_height::plan(model, spec, swing_lift, progress),
+        Method::StraightLeg => straight_leg::plan_straight_leg(model, spec, swing_path, progress),
+        Method::ConstantHeight => constant_height::plan(model, spec, swing_path, progress),
     }
 }
 
-fn plan_cheaper_lift(
+fn plan_cheaper_swing(
     model: &Model,
     spec: &PlanSpec,
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
     let started = Instant::now();
-    let standard = plan_lifting(model, spec, SwingLift::Standard, progress);
-    if matches!(standard, Err(PlanError::Cancelled)) || lifts_alike(model, spec) {
+    let standard = plan_swinging(model, spec, SwingPath::Standard, progress);
+    if matches!(standard, Err(PlanError::Cancelled)) || paths_alike(model, spec) {
         return standard;
     }
-    let sooner = plan_lifting(model, spec, SwingLift::Sooner, progress);
-    let (mut kept, other_run) = match (standard, sooner) {
+    let rolling = plan_swinging(model, spec, SwingPath::UnloadHip, progress);
+    let (mut kept, other_run) = match (standard, rolling) {
         (_, Err(PlanError::Cancelled)) => return Err(PlanError::Cancelled),
         (Ok(a), Ok(b)) => {
             let (ea, eb) = (energy(&a), energy(&b));
@@ -72,12 +73,13 @@ fn plan_cheaper_lift(
     Ok(kept)
 }
 
-/// Whether both lifts swing alike (short steps keep the one-bump profile either way,
-/// `footsteps::lift_share`), so the sooner one would plan the same again.
-fn lifts_alike(model: &Model, spec: &PlanSpec) -> bool {
-    let phases = |lift| Timeline::build(model, spec, lift).map(|t| t.phases);
+/// Whether both swing paths are alike (short steps keep the one-bump profile either
+/// way, `footsteps::lift_share`, and feet whose soles touch at standing width swing
+/// straight, `footsteps::swing_inset`), so the rolling one would plan the same again.
+fn paths_alike(model: &Model, spec: &PlanSpec) -> bool {
+    let phases = |path| Timeline::build(model, spec, path).map(|t| t.phases);
     matches!(
-        (phases(SwingLift::Standard), phases(SwingLift::Sooner)),
+        (phases(SwingPath::Standard), phases(SwingPath::UnloadHip)),
         (Ok(a), Ok(b)) if a == b
     )
 }
@@ -167,32 +169,55 @@ mod tests {
         assert!(out.metrics.motor_peak_torque_ratio.unwrap() <= 1.0);
     }
 
-    /// A rolling plan whose steps are too short for the two lifts to differ (both keep
-    /// the one-bump profile) is planned once, with the standard lift.
+    /// Metrics stored before the rename name the field `swing_lift` and the rolling
+    /// plan's path `sooner`: they read as `swing_path: unload_hip`.
     #[test]
-    fn a_rolling_plan_of_short_steps_is_planned_once() {
+    fn metrics_stored_as_swing_lift_read_as_swing_path() {
         let m = hoap1::model();
         let mut r = PlanRequest::default_request();
-        r.regular_gait_mut().unwrap().step_length = Some(0.01);
+        r.method = Some(Method::ConstantHeight);
+        r.regular_gait_mut().unwrap().steps = Some(2);
+        let out = plan(&m, &r.resolve(&m).unwrap(), &mut |_| true).unwrap();
+        let mut stored = serde_json::to_value(&out.metrics).unwrap();
+        let fields = stored.as_object_mut().unwrap();
+        assert_eq!(fields.remove("swing_path"), Some("standard".into()));
+        fields.insert("swing_lift".into(), "sooner".into());
+        let read: crate::gait::output::Metrics = serde_json::from_value(stored).unwrap();
+        assert_eq!(read.swing_path, SwingPath::UnloadHip);
+    }
+
+    /// A rolling plan whose two swing paths are alike is planned once, with the
+    /// standard path: steps too short for the lifts to differ (both keep the one-bump
+    /// profile) at a step width of the foot's width, where the soles touch and no path
+    /// may pass the stance foot closer.
+    #[test]
+    fn a_rolling_plan_of_alike_swing_paths_is_planned_once() {
+        let m = hoap1::model();
+        let mut r = PlanRequest::default_request();
+        let gait = r.regular_gait_mut().unwrap();
+        gait.step_length = Some(0.01);
+        gait.step_width = Some(m.foot.width);
         r.options = Some(crate::request::PlanOptions {
             waist_roll: Some(WaistRoll::UnloadHip),
             ..Default::default()
         });
         let spec = r.resolve(&m).unwrap();
         let once =
-            straight_leg::plan_straight_leg(&m, &spec, SwingLift::Standard, &mut |_| true).unwrap();
+            straight_leg::plan_straight_leg(&m, &spec, SwingPath::Standard, &mut |_| true).unwrap();
         let mut calls = 0;
         let kept = plan(&m, &spec, &mut |_| {
             calls += 1;
             true
         })
         .unwrap();
-        assert_eq!(kept.metrics.swing_lift, SwingLift::Standard);
+        assert_eq!(kept.metrics.swing_path, SwingPath::Standard);
         assert_eq!(kept.trajectory, once.trajectory);
         assert_eq!(kept.metrics.iterations_run, once.metrics.iterations_run);
         assert!(kept.metrics.waist_roll_max_deg > 5.0);
-        // and the default steps differ, so they are planned with both
-        r.regular_gait_mut().unwrap().step_length = None;
+        // and the default steps' paths differ, so they are planned with both
+        let gait = r.regular_gait_mut().unwrap();
+        gait.step_length = None;
+        gait.step_width = None;
         let mut twice = 0;
         let spec = r.resolve(&m).unwrap();
         let _ = plan(&m, &spec, &mut |_| {

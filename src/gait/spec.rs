@@ -82,36 +82,51 @@ impl WaistRoll {
     }
 }
 
-/// How soon a swing foot rises to its swing height. A rolling plan (`waist_roll:
-/// unload_hip`, DESIGN 1.4a) cannot roll before its swing foot has risen, so it is
-/// planned with both lifts and keeps the one with the lower energy per cycle; a
-/// fixed-attitude plan lifts as standard.
+/// The path of a swing foot. A rolling plan (`waist_roll: unload_hip`, DESIGN 1.4a)
+/// cannot roll before its swing foot has risen, and its stance hip roll carries the
+/// swing leg's weight on a lever of about the step width, so it is planned with both
+/// paths and keeps the one with the lower energy per cycle; a fixed-attitude plan
+/// swings as standard (the paper's pattern).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema, Default)]
 #[serde(rename_all = "snake_case")]
-pub enum SwingLift {
-    /// The foot has risen by the trailing leg's reach deficit within the share u* =
+pub enum SwingPath {
+    /// The foot moves on the straight line between its footprints and has risen by
+    /// the trailing leg's reach deficit within the share u* =
     /// `TUNING.lift_deficit_share` of the swing (`footsteps::lift_share`).
     #[default]
     Standard,
-    /// The same within u* = `TUNING.roll_lift_deficit_share`: the same swing height,
-    /// reached sooner.
-    Sooner,
+    /// For the roll: the foot rises within u* = `TUNING.roll_lift_deficit_share`
+    /// (the same swing height, reached sooner), and passes the stance foot closer,
+    /// by `TUNING.roll_swing_gap_share` of the standing gap between the two soles
+    /// (`footsteps::swing_inset`). (Plans stored before it passed the stance foot
+    /// closer say `sooner`.)
+    #[serde(alias = "sooner")]
+    UnloadHip,
 }
 
-impl SwingLift {
-    /// The wire name (`"standard"`, `"sooner"`).
+impl SwingPath {
+    /// The wire name (`"standard"`, `"unload_hip"`).
     pub fn name(self) -> &'static str {
         match self {
-            SwingLift::Standard => "standard",
-            SwingLift::Sooner => "sooner",
+            SwingPath::Standard => "standard",
+            SwingPath::UnloadHip => "unload_hip",
         }
     }
 
     /// The share u* of the swing within which the foot rises by the reach deficit.
     pub fn deficit_share(self) -> f64 {
         match self {
-            SwingLift::Standard => crate::gait::tuning::TUNING.lift_deficit_share,
-            SwingLift::Sooner => crate::gait::tuning::TUNING.roll_lift_deficit_share,
+            SwingPath::Standard => crate::gait::tuning::TUNING.lift_deficit_share,
+            SwingPath::UnloadHip => crate::gait::tuning::TUNING.roll_lift_deficit_share,
+        }
+    }
+
+    /// The share of the standing gap between the soles by which the swing foot passes
+    /// the stance foot closer (0: the straight line).
+    pub fn gap_share(self) -> f64 {
+        match self {
+            SwingPath::Standard => 0.0,
+            SwingPath::UnloadHip => crate::gait::tuning::TUNING.roll_swing_gap_share,
         }
     }
 }

@@ -191,22 +191,43 @@ pub struct Tuning {
     /// bump (delta / h about 0.1), so their plans are unchanged.
     pub lift_deficit_share: f64,
     /// `waist_roll: unload_hip`: the share u* of [`Tuning::lift_deficit_share`] for a
-    /// rolling plan's sooner swing lift (`spec::SwingLift::Sooner`), dimensionless.
-    /// The roll cannot set in before the swing foot has risen by the trailing leg's
-    /// reach deficit plus about hip spacing x sin(roll) (DESIGN 1.4a), so a sooner
-    /// lift to the same swing height lets it roll longer; the planner keeps whichever
-    /// lift's plan costs less (`planner::plan`). Default 0.10, fitted on hoap1's
-    /// default request (`scripts/roll_figures.py hoap1`; middle steps a = 0.25, the
-    /// roll sets in 0.145 s after lift-off instead of 0.23 s): the rolling baseline's
-    /// hip roll energy 32.0 % below the fixed-attitude baseline's (23.8 % with the
-    /// standard lift), the plan's total 33.8 % below the fixed 40 deg baseline (30.8
-    /// %), the hip roll torque at 0.984 of its 3 N m effort limit. At 0.12: 29.4 % and
-    /// 33.5 %; at 0.09: 33.3 % and 34.0 % at 0.987; at 0.08: 34.5 % and 33.7 % at
-    /// 0.992; at 0.05 the plan breaks the effort limit (3.09 N m where the roll sets
-    /// in). OP3's scaled gait at 0.10 breaks its knee's continuous rating (0.823 of
-    /// 0.820 N m RMS) and TALOS's rolls dearer (hip roll energy 3.7 % above the fixed
-    /// one's, against 2.9 % below), so both keep the standard lift.
+    /// rolling plan's sooner swing lift (`spec::SwingPath::UnloadHip`, which also
+    /// passes the stance foot closer), dimensionless. The roll cannot set in before the
+    /// swing foot has risen by the trailing leg's reach deficit plus about hip spacing
+    /// x sin(roll) (DESIGN 1.4a), so a sooner lift to the same swing height lets it
+    /// roll longer; the planner keeps whichever path's plan costs less
+    /// (`planner::plan`). Default 0.10, fitted on hoap1's default request with this
+    /// lift alone, before [`Tuning::roll_swing_gap_share`] (`scripts/roll_figures.py
+    /// hoap1`; middle steps a = 0.25, the roll sets in 0.145 s after lift-off instead
+    /// of 0.23 s): the rolling baseline's hip roll energy 32.0 % below the
+    /// fixed-attitude baseline's (23.8 % with the standard lift), the plan's total 33.8
+    /// % below the fixed 40 deg baseline (30.8 %), the hip roll torque at 0.984 of its
+    /// 3 N m effort limit. At 0.12: 29.4 % and 33.5 %; at 0.09: 33.3 % and 34.0 % at
+    /// 0.987; at 0.08: 34.5 % and 33.7 % at 0.992; at 0.05 the plan breaks the effort
+    /// limit (3.09 N m where the roll sets in). OP3's scaled gait at 0.10 breaks its
+    /// knee's continuous rating (0.823 of 0.820 N m RMS) and TALOS's rolls dearer (hip
+    /// roll energy 3.7 % above the fixed one's, against 2.9 % below), so both keep the
+    /// standard lift.
     pub roll_lift_deficit_share: f64,
+    /// `waist_roll: unload_hip`: the share of the standing gap between the two soles'
+    /// inner edges (the stance foot's lateral offset from the straight swing path less
+    /// the foot width) by which a rolling plan's swing path
+    /// (`spec::SwingPath::UnloadHip`) passes the stance foot closer at mid-swing
+    /// (`footsteps::swing_inset`), dimensionless: a shorter lateral lever of the swing
+    /// leg's weight about the stance hip roll axis, and a swing hip that reaches its
+    /// foot with more roll. Default 0.5: the soles pass at half their standing gap, on
+    /// hoap1's default gait 8 mm of 16 mm, which leaves room for tracking error.
+    /// hoap1's default request with `unload_hip` (`scripts/roll_figures.py hoap1`; the
+    /// rolling baseline's hip roll energy against the fixed-attitude baseline's, and
+    /// the plan's total against the fixed 40 deg baseline): at 0, 32.0 % and 33.8 %
+    /// below; 0.25, 33.0 % and 34.7 % (roll up to 14.81 deg); 0.5, 33.8 % and 35.2 %
+    /// (15.00 deg, the roll limit); 0.65, 34.3 % and 35.4 %; 0.75, 34.7 % and 35.6 %.
+    /// At 0.5, OP3's scaled gait and TALOS keep the standard path (OP3 at 0.25-0.75
+    /// too). The standard path has none: there it would change the paper's pattern and
+    /// every fixed-attitude plan, and given to both paths of a rolling plan at 0.5,
+    /// OP3's kept plan has no straight spell (0.0 a cycle against 1.33; 42.9 % below
+    /// its baseline instead of 42.2 %).
+    pub roll_swing_gap_share: f64,
 }
 
 /// The defaults, fitted on hoap1 (see each field of [`Tuning`]).
@@ -247,6 +268,7 @@ pub const TUNING: Tuning = Tuning {
     smooth_waist_bound_share: 0.5,
     lift_deficit_share: 0.16,
     roll_lift_deficit_share: 0.10,
+    roll_swing_gap_share: 0.5,
 };
 
 impl Default for Tuning {

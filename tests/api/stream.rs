@@ -140,7 +140,7 @@ fn metrics(tr: &Trajectory) -> Metrics {
         zmp_margin_min_m: 0.01,
         knee_bend_min_deg: 0.0,
         waist_roll_max_deg: 0.0,
-        swing_lift: Default::default(),
+        swing_path: Default::default(),
         knee_straight_fraction: None,
         knee_straight_spells_per_cycle: None,
         waist_height_min_m: 0.2,

@@ -110,7 +110,7 @@ pub fn kinematic_metrics(
         zmp_margin_min_m: margin,
         knee_bend_min_deg: bend_min.to_degrees(),
         waist_roll_max_deg: roll_max.to_degrees(),
-        swing_lift: timeline.swing_lift,
+        swing_path: timeline.swing_path,
         knee_straight_fraction: Some(fraction),
         knee_straight_spells_per_cycle: Some(spells),
         waist_height_min_m: zmin,

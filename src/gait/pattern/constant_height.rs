@@ -22,7 +22,7 @@ use crate::gait::output::{
 };
 use crate::gait::robot::kinematics::BodySet;
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{PlanSpec, SwingLift, WaistRoll};
+use crate::gait::spec::{PlanSpec, SwingPath, WaistRoll};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use std::time::Instant;
 
@@ -38,14 +38,14 @@ pub struct Prepared {
     pub sway: SwayTrajectory,
 }
 
-/// Timeline (its swings lifting by `swing_lift`), per-sample inputs, bodies and the
+/// Timeline (its swings on `swing_path`), per-sample inputs, bodies and the
 /// sway trajectory at `spec.options.com_height`.
 pub fn prepare(
     model: &Model,
     spec: &PlanSpec,
-    swing_lift: SwingLift,
+    swing_path: SwingPath,
 ) -> Result<Prepared, PlanError> {
-    let timeline = Timeline::build(model, spec, swing_lift)?;
+    let timeline = Timeline::build(model, spec, swing_path)?;
     let mut inputs = LoopInputs::new(model, &timeline, spec.options.dt);
     let bodies = BodySet::new(model)?;
     let sway = sway::solve(&timeline.zmp, spec.options.com_height);
@@ -357,12 +357,12 @@ pub fn finish_trajectory(
 pub fn plan_constant_height(
     model: &Model,
     spec: &PlanSpec,
-    swing_lift: SwingLift,
+    swing_path: SwingPath,
     stage: Stage,
     progress: &mut ProgressFn,
     started: Instant,
 ) -> Result<ConstantHeightPlan, PlanError> {
-    let prepared = prepare(model, spec, swing_lift)?;
+    let prepared = prepare(model, spec, swing_path)?;
     let mut state = sway_state(&prepared, spec.options.com_height);
     let cfg = constant_height_config(spec, stage);
     let outcome = convergence::run(
@@ -395,16 +395,16 @@ pub fn plan_constant_height(
 }
 
 /// Plans `spec` at constant COG height (`method: constant_height`), with its dynamics,
-/// its swings lifting by `swing_lift`. Calls `progress` at least once per outer
+/// its swings on `swing_path`. Calls `progress` at least once per outer
 /// iteration; when it returns `false` the plan stops with [`PlanError::Cancelled`].
 pub fn plan(
     model: &Model,
     spec: &PlanSpec,
-    swing_lift: SwingLift,
+    swing_path: SwingPath,
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
     let started = Instant::now();
-    let mut p = plan_constant_height(model, spec, swing_lift, Stage::Baseline, progress, started)?;
+    let mut p = plan_constant_height(model, spec, swing_path, Stage::Baseline, progress, started)?;
     add_dynamics(model, &mut p.trajectory, &mut p.metrics)?;
     p.metrics.compute_s = started.elapsed().as_secs_f64();
     Ok(PlanOutput {
@@ -465,7 +465,7 @@ mod tests {
         }
         // The ZMP inside the support polygon at every sample (checked independently of
         // the metric).
-        let tl = Timeline::build(&m, &s, crate::gait::spec::SwingLift::Standard).unwrap();
+        let tl = Timeline::build(&m, &s, crate::gait::spec::SwingPath::Standard).unwrap();
         let mut hint = 0;
         for smp in &out.trajectory.samples {
             let (sup, fp) = tl.stance_footprints(smp.t, hint);
@@ -488,7 +488,7 @@ mod tests {
         let out = plan(&m, &s, &mut |_| true).unwrap();
         assert!(out.metrics.converged);
         assert!(out.metrics.zmp_error_rms_m < 2e-3, "{:?}", out.metrics);
-        let tl = Timeline::build(&m, &s, crate::gait::spec::SwingLift::Standard).unwrap();
+        let tl = Timeline::build(&m, &s, crate::gait::spec::SwingPath::Standard).unwrap();
         let mut worst: f64 = 0.0;
         for ph in tl.phases.iter().filter(|p| p.swing_to.is_some()) {
             let f = tl.footprints[ph.on[if ph.support == crate::gait::Support::Left {
@@ -576,7 +576,7 @@ mod tests {
         let p = plan_constant_height(
             &m,
             &s,
-            SwingLift::Standard,
+            SwingPath::Standard,
             Stage::Baseline,
             &mut |_| true,
             Instant::now(),

@@ -1080,7 +1080,7 @@ mod tests {
         let spec = crate::request::PlanRequest::default_request()
             .resolve(&m)
             .unwrap();
-        let prepared = prepare(&m, &spec, crate::gait::spec::SwingLift::Standard).unwrap();
+        let prepared = prepare(&m, &spec, crate::gait::spec::SwingPath::Standard).unwrap();
         let cfg = constant_height_config(&spec, Stage::Baseline);
         let run_with = |hooks: &mut dyn LoopHooks| {
             let mut state = sway_state(&prepared, spec.options.com_height);
@@ -1124,7 +1124,7 @@ mod tests {
             ..Default::default()
         });
         let spec = r.resolve(&m).unwrap();
-        let prepared = prepare(&m, &spec, crate::gait::spec::SwingLift::Standard).unwrap();
+        let prepared = prepare(&m, &spec, crate::gait::spec::SwingPath::Standard).unwrap();
         let cfg = constant_height_config(&spec, Stage::Baseline);
         let mut state = sway_state(&prepared, spec.options.com_height);
         let n = state.len();

@@ -18,7 +18,7 @@
 
 use crate::gait::output::{PlanError, Support};
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{GaitSpec, PlanSpec, SwingLift};
+use crate::gait::spec::{GaitSpec, PlanSpec, SwingPath};
 use nalgebra::Isometry3;
 
 /// A footprint: sole centre and yaw.
@@ -57,6 +57,9 @@ pub struct Phase {
     /// In single support: the swing's lift share a of [`lift_profile`] (from
     /// [`lift_share`]); 0.5 otherwise.
     pub lift_share: f64,
+    /// In single support: the swing foot's offset from the straight line between its
+    /// footprints at mid-swing, world (x, y), m ([`swing_inset`]); 0 otherwise.
+    pub swing_inset: [f64; 2],
 }
 
 /// A piece of the ZMP reference: per axis `p0 + p1 tau + p2 tau^2` in local time
@@ -98,8 +101,9 @@ pub struct Timeline {
     pub duration: f64,
     /// Peak sole lift of a swing foot, m.
     pub swing_height: f64,
-    /// How soon the swing feet rise ([`lift_share`]).
-    pub swing_lift: SwingLift,
+    /// The swing feet's path: how soon they rise ([`lift_share`]) and how close they
+    /// pass the stance foot ([`swing_inset`]).
+    pub swing_path: SwingPath,
 }
 
 /// Smooth 0 -> 1 with zero velocity and acceleration at both ends (quintic).
@@ -150,7 +154,7 @@ fn smoothstep5_inverse(s: f64) -> f64 {
 /// ankle is about d = travel / 2 behind the stance ankle; a straight leg spanning d
 /// horizontally stands delta = L - sqrt(L^2 - d^2) below full reach (Eq. 21's cap on
 /// the waist). The share is the one whose rise lifts the foot by delta within the
-/// share u* = `lift_by` of the swing (`SwingLift::deficit_share`: the sooner lift of
+/// share u* = `lift_by` of the swing (`SwingPath::deficit_share`: the sooner lift of
 /// a rolling plan has a smaller u*): smoothstep5(u* / a) = delta / h, so a = u* /
 /// smoothstep5^-1(min(delta / h, 1)), at most 0.5 (the one-bump profile, also where
 /// h <= 0 or d >= L). A short step (delta small against h) keeps the bump; a long
@@ -163,6 +167,44 @@ pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64, lift_by: f64)
     let deficit = leg_length - (leg_length * leg_length - d * d).sqrt();
     let w = smoothstep5_inverse(deficit / swing_height);
     if w * 0.5 <= lift_by { 0.5 } else { lift_by / w }
+}
+
+/// The offset at mid-swing, world (x, y), m, by which a swing from `from` to `to`
+/// passes the stance foot `stance` closer than the straight line between its
+/// footprints: `gap_share` of the standing gap between the soles' inner edges there
+/// (the straight path's lateral distance from the stance sole centre, in the stance
+/// foot's frame, less the foot width), towards the stance foot along its lateral
+/// axis; none where the soles overlap or touch. The swing's offset at u is this times
+/// [`inset_profile`]. A shorter lateral lever of the swing leg's weight about the
+/// stance hip roll axis, and a swing hip that reaches its foot with more roll (DESIGN
+/// 1.4a).
+pub fn swing_inset(
+    model: &Model,
+    stance: &Footprint,
+    from: &Footprint,
+    to: &Footprint,
+    gap_share: f64,
+) -> [f64; 2] {
+    let middle = midpoint(from, to);
+    // The stance foot's lateral (left) axis.
+    let (sin, cos) = stance.yaw.sin_cos();
+    let lateral = [-sin, cos];
+    let offset = (middle[0] - stance.x) * lateral[0] + (middle[1] - stance.y) * lateral[1];
+    let gap = offset.abs() - model.foot.width;
+    if gap <= 0.0 || gap_share <= 0.0 {
+        return [0.0; 2];
+    }
+    let towards = -offset.signum() * gap_share * gap;
+    [towards * lateral[0], towards * lateral[1]]
+}
+
+/// The swing's inward offset over the swing, u in [0, 1], as a share of
+/// [`swing_inset`]: 64 u^3 (1 - u)^3, 0 with zero rate and acceleration at lift-off and
+/// touch-down, 1 at mid-swing.
+#[inline]
+pub fn inset_profile(u: f64) -> f64 {
+    let v = u.clamp(0.0, 1.0) * (1.0 - u.clamp(0.0, 1.0));
+    64.0 * v * v * v
 }
 
 fn midpoint(a: &Footprint, b: &Footprint) -> [f64; 2] {
@@ -209,11 +251,11 @@ fn regular_footprints(g: &crate::gait::spec::RegularGaitSpec) -> Vec<Footprint> 
 }
 
 impl Timeline {
-    /// Builds the timeline of `spec` for `model`, its swings lifting by `swing_lift`.
+    /// Builds the timeline of `spec` for `model`, its swings on `swing_path`.
     pub fn build(
         model: &Model,
         spec: &PlanSpec,
-        swing_lift: SwingLift,
+        swing_path: SwingPath,
     ) -> Result<Timeline, PlanError> {
         let o = &spec.options;
         // (footprints, per step: single-support and double-support durations)
@@ -259,7 +301,7 @@ impl Timeline {
         on[footprints[0].side.index()] = 0;
         on[footprints[1].side.index()] = 1;
         let sweep = o.zmp_sweep;
-        let lift_by = swing_lift.deficit_share();
+        let lift_by = swing_path.deficit_share();
         let mut phases = Vec::new();
         let mut zmp = Vec::new();
         let mut t = 0.0;
@@ -272,6 +314,7 @@ impl Timeline {
             on,
             swing_to: None,
             lift_share: 0.5,
+            swing_inset: [0.0; 2],
         });
         zmp.push(ZmpPiece::linear(t, o.settle_s, point, point));
         t += o.settle_s;
@@ -289,6 +332,7 @@ impl Timeline {
                 on,
                 swing_to: None,
                 lift_share: 0.5,
+                swing_inset: [0.0; 2],
             });
             zmp.push(ZmpPiece::linear(t, ds, point, start));
             t += ds;
@@ -305,6 +349,7 @@ impl Timeline {
                 on,
                 swing_to: Some(fi),
                 lift_share: lift_share(model.leg(swing).length(), travel, swing_height, lift_by),
+                swing_inset: swing_inset(model, stance, from, to, swing_path.gap_share()),
             });
             zmp.push(ZmpPiece::linear(t, ss, start, end));
             t += ss;
@@ -323,6 +368,7 @@ impl Timeline {
             on,
             swing_to: None,
             lift_share: 0.5,
+            swing_inset: [0.0; 2],
         });
         zmp.push(ZmpPiece::linear(t, shift, point, mid));
         zmp.push(ZmpPiece::linear(t + shift, o.settle_s - shift, mid, mid));
@@ -333,7 +379,7 @@ impl Timeline {
             zmp,
             duration: t,
             swing_height,
-            swing_lift,
+            swing_path,
         })
     }
 
@@ -381,9 +427,13 @@ impl Timeline {
                     let to = &self.footprints[to];
                     let u = ((t - ph.t0) / ph.duration).clamp(0.0, 1.0);
                     let s = smoothstep5(u);
+                    let inset = inset_profile(u);
                     crate::gait::robot::kinematics::ankle_pose(
                         model,
-                        [from.x + (to.x - from.x) * s, from.y + (to.y - from.y) * s],
+                        [
+                            from.x + (to.x - from.x) * s + ph.swing_inset[0] * inset,
+                            from.y + (to.y - from.y) * s + ph.swing_inset[1] * inset,
+                        ],
                         self.swing_height * lift_profile(u, ph.lift_share),
                         from.yaw + (to.yaw - from.yaw) * s,
                     )
@@ -503,7 +553,7 @@ mod tests {
     #[test]
     fn default_timeline_is_22_s_and_feet_end_side_by_side() {
         let (m, s) = spec(0.0);
-        let tl = Timeline::build(&m, &s, SwingLift::Standard).unwrap();
+        let tl = Timeline::build(&m, &s, SwingPath::Standard).unwrap();
         assert!((tl.duration - 22.0).abs() < 1e-12);
         assert_eq!(tl.footprints.len(), 12);
         let (a, b) = (tl.footprints[10], tl.footprints[11]);
@@ -518,7 +568,7 @@ mod tests {
     fn zmp_reference_is_continuous_and_inside_support() {
         for turn in [0.0, 0.2] {
             let (m, s) = spec(turn);
-            let tl = Timeline::build(&m, &s, SwingLift::Standard).unwrap();
+            let tl = Timeline::build(&m, &s, SwingPath::Standard).unwrap();
             for w in tl.zmp.windows(2) {
                 let end = w[0].eval(w[0].duration);
                 let start = w[1].eval(0.0);
@@ -541,7 +591,7 @@ mod tests {
     #[test]
     fn swing_foot_is_smooth_and_flat() {
         let (m, s) = spec(0.1);
-        let tl = Timeline::build(&m, &s, SwingLift::Standard).unwrap();
+        let tl = Timeline::build(&m, &s, SwingPath::Standard).unwrap();
         let ph = tl.phases.iter().find(|p| p.swing_to.is_some()).unwrap();
         let mut h = 0;
         let dt = 1e-4;
@@ -556,6 +606,78 @@ mod tests {
         let (feet, _) = tl.feet_at(&m, ph.t0 + 0.3, &mut h);
         let (r, p, _) = feet[1].rotation.euler_angles();
         assert!(r.abs() < 1e-12 && p.abs() < 1e-12);
+    }
+
+    /// The rolling swing path passes the stance foot closer by its share of the
+    /// standing gap between the soles, by hand: on hoap1's default gait the feet stand
+    /// the hip spacing apart, so the gap is that less the foot width, and at mid-swing
+    /// the swing foot is `gap_share` x gap nearer the stance foot, along the stance
+    /// foot's lateral axis (a turning gait too); with zero rate and acceleration at
+    /// lift-off and touch-down, and nothing in x along the stance foot. The standard
+    /// path is the straight line.
+    #[test]
+    fn the_rolling_swing_passes_the_stance_foot_closer_by_its_share_of_the_gap() {
+        for turn in [0.0, 0.2] {
+            let (m, s) = spec(turn);
+            let standard = Timeline::build(&m, &s, SwingPath::Standard).unwrap();
+            let rolling = Timeline::build(&m, &s, SwingPath::UnloadHip).unwrap();
+            let share = crate::gait::tuning::TUNING.roll_swing_gap_share;
+            assert!(share > 0.0);
+            let width = s.regular_gait().unwrap().step_width;
+            assert!(width - m.foot.width > 0.01);
+            // A middle step (full stride, straight on the stance foot's axis).
+            let pi = (0..rolling.phases.len())
+                .filter(|&i| rolling.phases[i].swing_to.is_some())
+                .nth(4)
+                .unwrap();
+            let ph = &rolling.phases[pi];
+            let swing = rolling.footprints[ph.swing_to.unwrap()].side;
+            let stance = rolling.footprints[ph.on[swing.other().index()]];
+            let (sin, cos) = stance.yaw.sin_cos();
+            let (forward, lateral) = ([cos, sin], [-sin, cos]);
+            let foot = |tl: &Timeline, t: f64| {
+                let mut h = pi;
+                tl.feet_at(&m, t, &mut h).0[swing.index()]
+                    .translation
+                    .vector
+            };
+            let mid = ph.t0 + ph.duration / 2.0;
+            let (a, b) = (foot(&standard, mid), foot(&rolling, mid));
+            let along = |v: [f64; 2]| {
+                [
+                    v[0] * forward[0] + v[1] * forward[1],
+                    v[0] * lateral[0] + v[1] * lateral[1],
+                ]
+            };
+            // towards the stance foot: the swing foot's lateral offset from it shrinks
+            let off = |p: nalgebra::Vector3<f64>| along([p.x - stance.x, p.y - stance.y])[1].abs();
+            // (turning, the straight path's middle stands off the stance foot by other
+            // than the step width)
+            if turn == 0.0 {
+                assert!((off(a) - width).abs() < 1e-12, "{} m", off(a));
+            }
+            let gap = off(a) - m.foot.width;
+            assert!(
+                (off(a) - off(b) - share * gap).abs() < 1e-9,
+                "turn {turn}: {} m closer, {} m asked",
+                off(a) - off(b),
+                share * gap
+            );
+            let moved = along([b.x - a.x, b.y - a.y]);
+            assert!(moved[0].abs() < 1e-12, "{moved:?}");
+            assert!((a.z - b.z).abs() < 1e-12);
+            // the offset's rate and acceleration are 0 at both ends (the rolling path
+            // also lifts sooner: z is not compared)
+            let dt = 1e-4;
+            for t in [ph.t0, ph.t0 + ph.duration] {
+                let d = |k: f64| (foot(&rolling, t + k * dt) - foot(&standard, t + k * dt)).xy();
+                let v = (d(1.0) - d(-1.0)) / (2.0 * dt);
+                let acc = (d(1.0) - 2.0 * d(0.0) + d(-1.0)) / (dt * dt);
+                assert!(v.norm() < 1e-9 && acc.norm() < 1e-4, "{v} {acc}");
+            }
+            // the standard path is the straight line
+            assert!(standard.phases.iter().all(|p| p.swing_inset == [0.0; 2]));
+        }
     }
 
     /// The lift share by hand: a straight leg of length L spanning d = travel / 2

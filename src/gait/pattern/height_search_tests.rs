@@ -5,7 +5,7 @@ use super::straight_leg::{SearchProbe, SyntheticIndex, plan_straight_leg, plan_s
 use crate::gait::evaluation::metrics::{STRAIGHT_DEG, knee_bend};
 use crate::gait::output::PlanOutput;
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{HeightSearch, KneeIndex, PlanSpec, SwingLift};
+use crate::gait::spec::{HeightSearch, KneeIndex, PlanSpec, SwingPath};
 use crate::request::{PlanOptions, PlanRequest};
 use nalgebra::Isometry3;
 
@@ -39,7 +39,7 @@ pub(super) fn hoap1_spec(f: impl FnOnce(&mut PlanOptions)) -> (Model, PlanSpec) 
 /// The plan of `f`'s options, which the index search must have made.
 fn index_plan(f: impl FnOnce(&mut PlanOptions)) -> (Model, PlanOutput) {
     let (m, spec) = hoap1_spec(f);
-    let out = plan_straight_leg(&m, &spec, SwingLift::Standard, &mut |_| true).unwrap();
+    let out = plan_straight_leg(&m, &spec, SwingPath::Standard, &mut |_| true).unwrap();
     assert_eq!(
         out.metrics.height_search.as_deref(),
         Some("index"),
@@ -96,7 +96,7 @@ fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
         synthetic: Some(f),
         ..Default::default()
     };
-    let out = plan_straight_leg_with(&m, &spec, SwingLift::Standard, &mut |_| true, probe).unwrap();
+    let out = plan_straight_leg_with(&m, &spec, SwingPath::Standard, &mut |_| true, probe).unwrap();
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
     assert_eq!(out.metrics.height_stationary, Some(true));
     let z = waist_z(&out);
@@ -144,7 +144,7 @@ fn minus_delta_h_lowers_the_straight_knee_waist_and_the_zmp_error() {
             ..Default::default()
         };
         let out =
-            plan_straight_leg_with(&m, &spec, SwingLift::Standard, &mut |_| true, probe).unwrap();
+            plan_straight_leg_with(&m, &spec, SwingPath::Standard, &mut |_| true, probe).unwrap();
         assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
         (m, out)
     };
@@ -281,7 +281,7 @@ fn a_tight_tolerance_converges_by_the_index_search() {
         ..Default::default()
     });
     let spec = r.resolve(&m).unwrap();
-    let out = plan_straight_leg(&m, &spec, SwingLift::Standard, &mut |_| true).unwrap();
+    let out = plan_straight_leg(&m, &spec, SwingPath::Standard, &mut |_| true).unwrap();
     let mt = &out.metrics;
     assert_eq!(mt.height_search.as_deref(), Some("index"));
     assert!(mt.converged, "{:?}", mt.stop_reason);
@@ -314,7 +314,7 @@ fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
         skip_knee_shaping: true,
         ..Default::default()
     };
-    let out = plan_straight_leg_with(&m, &spec, SwingLift::Standard, &mut |_| true, probe).unwrap();
+    let out = plan_straight_leg_with(&m, &spec, SwingPath::Standard, &mut |_| true, probe).unwrap();
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
     let reported = out.metrics.height_clamp_share.unwrap();
     let samples = &out.trajectory.samples;

@@ -75,7 +75,7 @@ use crate::gait::output::{
 };
 use crate::gait::robot::kinematics::{BodySet, NBODIES, max_waist_z, solve_leg, solve_leg_trig};
 use crate::gait::robot::model::{Model, Side};
-use crate::gait::spec::{HeightSearch, KneeIndex, OptionsSpec, PlanSpec, SwingLift};
+use crate::gait::spec::{HeightSearch, KneeIndex, OptionsSpec, PlanSpec, SwingPath};
 use crate::gait::tuning::TUNING;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::time::Instant;
@@ -1226,10 +1226,10 @@ impl LoopHooks for StraightLegHooks<'_> {
 pub fn plan_straight_leg(
     model: &Model,
     spec: &PlanSpec,
-    swing_lift: SwingLift,
+    swing_path: SwingPath,
     progress: &mut ProgressFn,
 ) -> Result<PlanOutput, PlanError> {
-    plan_straight_leg_with(model, spec, swing_lift, progress, SearchProbe::default())
+    plan_straight_leg_with(model, spec, swing_path, progress, SearchProbe::default())
 }
 
 /// What tests of the height search change in a straight-leg plan.
@@ -1246,13 +1246,13 @@ pub struct SearchProbe {
 pub fn plan_straight_leg_with(
     model: &Model,
     spec: &PlanSpec,
-    swing_lift: SwingLift,
+    swing_path: SwingPath,
     progress: &mut ProgressFn,
     probe: SearchProbe,
 ) -> Result<PlanOutput, PlanError> {
     let started = Instant::now();
     let baseline =
-        plan_constant_height(model, spec, swing_lift, Stage::Baseline, progress, started)?;
+        plan_constant_height(model, spec, swing_path, Stage::Baseline, progress, started)?;
     let mut baseline_traj = baseline.trajectory;
     let mut baseline_metrics = baseline.metrics;
     add_dynamics(model, &mut baseline_traj, &mut baseline_metrics)?;
@@ -1733,7 +1733,7 @@ mod tests {
         let p = plan_constant_height(
             &m,
             &spec,
-            SwingLift::Standard,
+            SwingPath::Standard,
             Stage::Baseline,
             &mut |_| true,
             Instant::now(),
@@ -1798,7 +1798,7 @@ mod tests {
     use super::super::height_search_tests::hoap1_spec;
 
     fn plan_of(m: &Model, spec: &PlanSpec) -> PlanOutput {
-        plan_straight_leg(m, spec, SwingLift::Standard, &mut |_| true).unwrap()
+        plan_straight_leg(m, spec, SwingPath::Standard, &mut |_| true).unwrap()
     }
 
     /// The knee-shaping check: a knee series within both bounds passes; one that

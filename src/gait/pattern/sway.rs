@@ -154,7 +154,7 @@ mod tests {
         let mut r = PlanRequest::default_request();
         r.regular_gait_mut().unwrap().turn_per_step = Some(turn);
         let s = r.resolve(&m).unwrap();
-        let tl = Timeline::build(&m, &s, crate::gait::spec::SwingLift::Standard).unwrap();
+        let tl = Timeline::build(&m, &s, crate::gait::spec::SwingPath::Standard).unwrap();
         let sw = solve(&tl.zmp, s.options.com_height);
         (tl, sw)
     }

@@ -329,7 +329,7 @@ mod tests {
             ..PlanOptions::default()
         });
         let spec = r.resolve(&m).unwrap();
-        let p = prepare(&m, &spec, crate::gait::spec::SwingLift::Standard).unwrap();
+        let p = prepare(&m, &spec, crate::gait::spec::SwingPath::Standard).unwrap();
         (m, p)
     }
 

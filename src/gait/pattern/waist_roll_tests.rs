@@ -5,7 +5,7 @@ use crate::gait::output::{PlanOutput, Sample, Support, Trajectory};
 use crate::gait::pattern::straight_leg::plan_straight_leg;
 use crate::gait::robot::hoap1;
 use crate::gait::robot::model::{Data, GRAVITY, Model, Side, forward_kinematics, pose_xyz_rpy};
-use crate::gait::spec::{Method, PlanSpec, SwingLift, WaistRoll};
+use crate::gait::spec::{Method, PlanSpec, SwingPath, WaistRoll};
 use crate::request::{PlanOptions, PlanRequest};
 use nalgebra::Vector3;
 
@@ -375,7 +375,8 @@ fn waist_pitch_leans_baseline_and_plan_alike() {
     assert!(rolled > 5f64.to_radians(), "{}", rolled.to_degrees());
     // The legs take the lean: the joint angles differ from the upright plan's by
     // about the lean somewhere (the hip pitch). (Their energies per cycle need not:
-    // with the sooner swing lift both plans take, they differ by 7e-5 J.)
+    // with the rolling swing path's sooner lift alone, which both plans took, they
+    // differed by 7e-5 J.)
     let dq = upright
         .trajectory
         .samples
@@ -398,33 +399,36 @@ fn waist_pitch_leans_baseline_and_plan_alike() {
     }
 }
 
-/// A rolling plan's swing lift (DESIGN 1.4a, `planner::plan`). Its roll waits for the
-/// swing foot to rise; on hoap1 the sooner lift lets it set in earlier after each
-/// lift-off, and the plan is cheaper so, which makes the planner keep it: the kept
-/// plan is the sooner lift's, bit for bit, its iterations counted with the other
-/// plan's. With it the rolling baseline's hip roll energy is at least 30 % below the
-/// fixed-attitude baseline's (issue 16; with the standard lift it is 23.8 % below).
-/// A fixed-attitude plan lifts as standard.
+/// A rolling plan's swing path (DESIGN 1.4a, `planner::plan`). Its roll waits for the
+/// swing foot to rise, and its stance hip roll carries the swing leg on a lever of
+/// about the step width; on hoap1 the rolling path (a sooner lift, passing the stance
+/// foot closer) lets the roll set in earlier after each lift-off and shortens that
+/// lever, and the plan is cheaper so, which makes the planner keep it: the kept plan
+/// is the rolling path's, bit for bit, its iterations counted with the other plan's.
+/// With it the rolling baseline's hip roll energy is at least 30 % below the
+/// fixed-attitude baseline's, and the plan's energy at least 35 % below the
+/// fixed-attitude 40 deg baseline's (issue 16; with the standard path 23.8 % and 30.8
+/// %). A fixed-attitude plan swings as standard.
 #[test]
-fn a_rolling_plan_keeps_the_cheaper_swing_lift() {
+fn a_rolling_plan_keeps_the_cheaper_swing_path() {
     let m = hoap1::model();
     let spec = spec_with(&m, unload);
     let lifted = |lift| plan_straight_leg(&m, &spec, lift, &mut |_| true).unwrap();
-    let (standard, sooner) = (lifted(SwingLift::Standard), lifted(SwingLift::Sooner));
+    let (standard, rolling) = (lifted(SwingPath::Standard), lifted(SwingPath::UnloadHip));
     let energy = |o: &PlanOutput| o.metrics.energy_per_cycle_j.unwrap();
     assert!(
-        energy(&sooner) < energy(&standard),
-        "sooner {} J, standard {} J",
-        energy(&sooner),
+        energy(&rolling) < energy(&standard),
+        "rolling {} J, standard {} J",
+        energy(&rolling),
         energy(&standard)
     );
     let kept = plan(&m, &spec);
-    assert_eq!(kept.metrics.swing_lift, SwingLift::Sooner);
-    assert_eq!(standard.metrics.swing_lift, SwingLift::Standard);
-    assert_eq!(kept.trajectory, sooner.trajectory);
+    assert_eq!(kept.metrics.swing_path, SwingPath::UnloadHip);
+    assert_eq!(standard.metrics.swing_path, SwingPath::Standard);
+    assert_eq!(kept.trajectory, rolling.trajectory);
     assert_eq!(
         kept.metrics.iterations_run,
-        standard.metrics.iterations_run + sooner.metrics.iterations_run
+        standard.metrics.iterations_run + rolling.metrics.iterations_run
     );
     // The roll sets in sooner: more of single support is rolled by more than 1 deg
     // (0.72 against 0.62; in mid-walk the roll starts 0.145 s after lift-off, not
@@ -437,13 +441,13 @@ fn a_rolling_plan_keeps_the_cheaper_swing_lift() {
             / s.iter().filter(|x| x.support != Support::Double).count() as f64
     };
     assert!(
-        rolled(&sooner) > rolled(&standard) + 0.05,
-        "rolled share of single support: sooner {}, standard {}",
-        rolled(&sooner),
+        rolled(&rolling) > rolled(&standard) + 0.05,
+        "rolled share of single support: rolling path {}, standard {}",
+        rolled(&rolling),
         rolled(&standard)
     );
     let fixed = plan(&m, &spec_with(&m, |_| {}));
-    assert_eq!(fixed.metrics.swing_lift, SwingLift::Standard);
+    assert_eq!(fixed.metrics.swing_path, SwingPath::Standard);
     let hip_roll_energy = |o: &PlanOutput| {
         let joints = o.metrics.baseline.as_ref().unwrap();
         let joints = joints.joint_energy_per_cycle_j.as_ref().unwrap();
@@ -451,4 +455,11 @@ fn a_rolling_plan_keeps_the_cheaper_swing_lift() {
     };
     let (r, f) = (hip_roll_energy(&kept), hip_roll_energy(&fixed));
     assert!(r <= 0.7 * f, "rolling baseline {r} J, fixed baseline {f} J");
+    let fixed_baseline = fixed.metrics.baseline.as_ref().unwrap();
+    let (p, b) = (energy(&kept), fixed_baseline.energy_per_cycle_j.unwrap());
+    assert_eq!(fixed_baseline.waist_roll_max_deg, 0.0);
+    assert!(
+        p <= 0.65 * b,
+        "rolling plan {p} J, fixed 40 deg baseline {b} J"
+    );
 }

@@ -201,8 +201,9 @@ fn nao_walks_straight_legged_or_says_its_coupled_hip_is_in_the_way() {
 /// axis) with `waist_roll: unload_hip` (DESIGN 1.4a): OP3 on
 /// its scaled gait rolls its waist towards the stance leg, still plans (converged, ZMP
 /// margin, limits), keeps the multi-body ZMP error within 3 mm, and its rolling
-/// baseline rolls as the plan does. It keeps the standard swing lift
-/// (`planner::plan`): with the sooner one its knee drive cannot carry the swing.
+/// baseline rolls as the plan does. It keeps the standard swing path
+/// (`planner::plan`): with the rolling one (a sooner lift, passing the stance foot
+/// closer) its knee drive cannot carry the swing.
 #[test]
 fn op3_rolls_its_waist_and_still_walks() {
     let file = "robotis_op3.urdf";
@@ -230,20 +231,23 @@ fn op3_rolls_its_waist_and_still_walks() {
             a.t
         );
     }
-    use crate::gait::spec::SwingLift;
-    assert_eq!(m.swing_lift, SwingLift::Standard);
-    let sooner = crate::gait::pattern::straight_leg::plan_straight_leg(
+    use crate::gait::spec::SwingPath;
+    assert_eq!(m.swing_path, SwingPath::Standard);
+    let rolling = crate::gait::pattern::straight_leg::plan_straight_leg(
         &model,
         &spec,
-        SwingLift::Sooner,
+        SwingPath::UnloadHip,
         &mut |_| true,
     );
-    match sooner {
+    match rolling {
         Err(PlanError::Drive { joint, rating, .. }) => {
             assert!(joint.ends_with("knee"), "{joint}");
             assert_eq!(rating, crate::gait::output::DriveRating::RmsTorque);
         }
-        other => panic!("{file}: the sooner lift: {:?}", other.map(|o| o.metrics)),
+        other => panic!(
+            "{file}: the rolling swing path: {:?}",
+            other.map(|o| o.metrics)
+        ),
     }
 }
 
