@@ -171,10 +171,12 @@ pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64, lift_by: f64)
 
 /// The offset at mid-swing, world (x, y), m, by which a swing from `from` to `to`
 /// passes the stance foot `stance` closer than the straight line between its
-/// footprints: `gap_share` of the standing gap between the soles' inner edges there
-/// (the straight path's lateral distance from the stance sole centre, in the stance
-/// foot's frame, less the foot width), towards the stance foot along its lateral
-/// axis; none where the soles overlap or touch. The swing's offset at u is this times
+/// footprints: `gap_share` of the gap between the two soles there, towards the stance
+/// foot along its lateral axis; none where the soles overlap or touch. The gap is the
+/// straight path's lateral distance from the stance sole centre, in the stance foot's
+/// frame, less half the stance sole's width and the swing sole's half-extent across
+/// that axis at its mid-swing yaw (a turning swing's sole stands askew, its corners
+/// nearer: (l |sin dyaw| + w |cos dyaw|) / 2). The swing's offset at u is this times
 /// [`inset_profile`]. A shorter lateral lever of the swing leg's weight about the
 /// stance hip roll axis, and a swing hip that reaches its foot with more roll (DESIGN
 /// 1.4a).
@@ -190,7 +192,10 @@ pub fn swing_inset(
     let (sin, cos) = stance.yaw.sin_cos();
     let lateral = [-sin, cos];
     let offset = (middle[0] - stance.x) * lateral[0] + (middle[1] - stance.y) * lateral[1];
-    let gap = offset.abs() - model.foot.width;
+    let askew = from.yaw + (to.yaw - from.yaw) / 2.0 - stance.yaw;
+    let (w, l) = (model.foot.width, model.foot.length);
+    let half_extent = (l * askew.sin().abs() + w * askew.cos().abs()) / 2.0;
+    let gap = offset.abs() - w / 2.0 - half_extent;
     if gap <= 0.0 || gap_share <= 0.0 {
         return [0.0; 2];
     }
@@ -608,13 +613,13 @@ mod tests {
         assert!(r.abs() < 1e-12 && p.abs() < 1e-12);
     }
 
-    /// The rolling swing path passes the stance foot closer by its share of the
-    /// standing gap between the soles, by hand: on hoap1's default gait the feet stand
-    /// the hip spacing apart, so the gap is that less the foot width, and at mid-swing
-    /// the swing foot is `gap_share` x gap nearer the stance foot, along the stance
-    /// foot's lateral axis (a turning gait too); with zero rate and acceleration at
-    /// lift-off and touch-down, and nothing in x along the stance foot. The standard
-    /// path is the straight line.
+    /// The rolling swing path passes the stance foot closer by its share of the gap
+    /// between the soles, by hand: on hoap1's default gait the feet stand the hip
+    /// spacing apart, so the gap is that less the foot width (turning, less the askew
+    /// swing sole's half-extent across the stance foot), and at mid-swing the swing foot
+    /// is `gap_share` x gap nearer the stance foot, along the stance foot's lateral axis;
+    /// with zero rate and acceleration at lift-off and touch-down, and nothing along
+    /// the stance foot's forward axis. The standard path is the straight line.
     #[test]
     fn the_rolling_swing_passes_the_stance_foot_closer_by_its_share_of_the_gap() {
         for turn in [0.0, 0.2] {
@@ -656,7 +661,19 @@ mod tests {
             if turn == 0.0 {
                 assert!((off(a) - width).abs() < 1e-12, "{} m", off(a));
             }
-            let gap = off(a) - m.foot.width;
+            let askew = {
+                let (f, t) = (
+                    rolling.footprints[ph.on[swing.index()]],
+                    rolling.footprints[ph.swing_to.unwrap()],
+                );
+                (f.yaw + t.yaw) / 2.0 - stance.yaw
+            };
+            if turn == 0.0 {
+                assert_eq!(askew, 0.0);
+            }
+            let (w, l) = (m.foot.width, m.foot.length);
+            let gap = off(a) - w / 2.0 - (l * askew.sin().abs() + w * askew.cos().abs()) / 2.0;
+            assert!(gap > 0.0, "turn {turn}: {gap} m");
             assert!(
                 (off(a) - off(b) - share * gap).abs() < 1e-9,
                 "turn {turn}: {} m closer, {} m asked",
