@@ -114,6 +114,7 @@ def main():
             "knee_saving_fixed_pct": pct(e(fb), e(fixed_m)),
             "knee_saving_roll_pct": pct(e(rb), e(roll_m)),
             "waist_roll_max_deg": roll_m["waist_roll_max_deg"],
+            "swing_path": roll_m["swing_path"],
             "spells": {"fixed": fixed_m["knee_straight_spells_per_cycle"], "unload_hip": roll_m["knee_straight_spells_per_cycle"]},
             "iterations": {"fixed": [fixed_m["iterations"], fixed_m["iterations_run"], fb["iterations"]],
                            "unload_hip": [roll_m["iterations"], roll_m["iterations_run"], rb["iterations"]]},
