@@ -413,8 +413,8 @@ fn waist_pitch_leans_baseline_and_plan_alike() {
 fn a_rolling_plan_keeps_the_cheaper_swing_path() {
     let m = hoap1::model();
     let spec = spec_with(&m, unload);
-    let lifted = |lift| plan_straight_leg(&m, &spec, lift, &mut |_| true).unwrap();
-    let (standard, rolling) = (lifted(SwingPath::Standard), lifted(SwingPath::UnloadHip));
+    let planned = |path| plan_straight_leg(&m, &spec, path, &mut |_| true).unwrap();
+    let (standard, rolling) = (planned(SwingPath::Standard), planned(SwingPath::UnloadHip));
     let energy = |o: &PlanOutput| o.metrics.energy_per_cycle_j.unwrap();
     assert!(
         energy(&rolling) < energy(&standard),
