@@ -36,6 +36,11 @@ impl Footprint {
         let (s, c) = self.yaw.sin_cos();
         [c, s]
     }
+    /// The foot's lateral (left) axis on the ground.
+    pub fn lateral(&self) -> [f64; 2] {
+        let f = self.forward();
+        [-f[1], f[0]]
+    }
     fn along(&self, d: f64) -> [f64; 2] {
         let f = self.forward();
         [self.x + d * f[0], self.y + d * f[1]]
@@ -113,9 +118,19 @@ pub fn smoothstep5(u: f64) -> f64 {
     u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
 }
 
+/// One bump over u in [0, 1]: 64 u^3 (1 - u)^3, 0 with zero rate and acceleration at
+/// both ends, 1 at u = 1/2. The short swing's lift ([`lift_profile`]) and the rolling
+/// swing's inward offset ([`swing_inset`]).
+#[inline]
+pub fn bump_profile(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    let v = u * (1.0 - u);
+    64.0 * v * v * v
+}
+
 /// Lift profile of a swing, u in [0, 1] its share of the single support, share a in
 /// (0, 0.5] (see [`lift_share`]); 0 at both ends with zero velocity and acceleration,
-/// peak 1. At a >= 0.5: 64 u^3 (1 - u)^3 (one bump, peak at u = 1/2). Below:
+/// peak 1. At a >= 0.5: [`bump_profile`] (peak at u = 1/2). Below:
 /// min(smoothstep5(u / a), smoothstep5((1 - u) / a)), a quintic rise over the first
 /// share a of the swing, a plateau at 1, a quintic fall over the last share a (the
 /// foot is higher soon after lift-off and until shortly before touch-down, nearer the
@@ -125,11 +140,10 @@ pub fn smoothstep5(u: f64) -> f64 {
 /// fixed per swing, so this is no jump in time.
 #[inline]
 pub fn lift_profile(u: f64, share: f64) -> f64 {
-    let u = u.clamp(0.0, 1.0);
     if share >= 0.5 {
-        let v = u * (1.0 - u);
-        64.0 * v * v * v
+        bump_profile(u)
     } else {
+        let u = u.clamp(0.0, 1.0);
         smoothstep5(u / share).min(smoothstep5((1.0 - u) / share))
     }
 }
@@ -177,7 +191,7 @@ pub fn lift_share(leg_length: f64, travel: f64, swing_height: f64, lift_by: f64)
 /// frame, less half the stance sole's width and the swing sole's half-extent across
 /// that axis at its mid-swing yaw (a turning swing's sole stands askew, its corners
 /// nearer: (l |sin dyaw| + w |cos dyaw|) / 2). The swing's offset at u is this times
-/// [`inset_profile`]. A shorter lateral lever of the swing leg's weight about the
+/// [`bump_profile`]. A shorter lateral lever of the swing leg's weight about the
 /// stance hip roll axis, and a swing hip that reaches its foot with more roll (DESIGN
 /// 1.4a).
 pub fn swing_inset(
@@ -188,9 +202,7 @@ pub fn swing_inset(
     gap_share: f64,
 ) -> [f64; 2] {
     let middle = midpoint(from, to);
-    // The stance foot's lateral (left) axis.
-    let (sin, cos) = stance.yaw.sin_cos();
-    let lateral = [-sin, cos];
+    let lateral = stance.lateral();
     let offset = (middle[0] - stance.x) * lateral[0] + (middle[1] - stance.y) * lateral[1];
     let askew = from.yaw + (to.yaw - from.yaw) / 2.0 - stance.yaw;
     let (w, l) = (model.foot.width, model.foot.length);
@@ -201,15 +213,6 @@ pub fn swing_inset(
     }
     let towards = -offset.signum() * gap_share * gap;
     [towards * lateral[0], towards * lateral[1]]
-}
-
-/// The swing's inward offset over the swing, u in [0, 1], as a share of
-/// [`swing_inset`]: 64 u^3 (1 - u)^3, 0 with zero rate and acceleration at lift-off and
-/// touch-down, 1 at mid-swing.
-#[inline]
-pub fn inset_profile(u: f64) -> f64 {
-    let v = u.clamp(0.0, 1.0) * (1.0 - u.clamp(0.0, 1.0));
-    64.0 * v * v * v
 }
 
 fn midpoint(a: &Footprint, b: &Footprint) -> [f64; 2] {
@@ -432,7 +435,7 @@ impl Timeline {
                     let to = &self.footprints[to];
                     let u = ((t - ph.t0) / ph.duration).clamp(0.0, 1.0);
                     let s = smoothstep5(u);
-                    let inset = inset_profile(u);
+                    let inset = bump_profile(u);
                     crate::gait::robot::kinematics::ankle_pose(
                         model,
                         [
