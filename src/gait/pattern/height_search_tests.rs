@@ -73,20 +73,22 @@ fn synthetic_bowl(waist: &Isometry3<f64>, _stance_reach: f64) -> f64 {
 }
 
 /// An index whose minimum lies below the reach cap: the search settles the waist at
-/// that minimum (within 1 mm), not at the cap.
+/// that minimum (within 1 mm), not at the cap. The search's own plan is checked (no
+/// knee shaping): the smooth waist lowers the waist near the legs' reach crossings
+/// by the blend's deficit below the lower reach (up to 2.1 mm here) wherever the
+/// search is, which keeps the knees within their jerk bound (measured: taking the
+/// depth below the blend instead breaks the 1e4 rad/s^3 bound on the rolling plan).
 ///
-/// Fails today: the waist ends at the cap (0.2617..0.2700 m, 60 % of stance straight,
-/// 32 iterations, reported `index` and stationary). A sample whose target the
+/// Fails today: the waist ends at the cap (0.2617..0.2700 m, 64 % of stance straight,
+/// 33 iterations, reported `index` and stationary). A sample whose target the
 /// envelope changed (the opening lowering it or the closing raising it) counts as
 /// capped and is then held at the bound for good, which is also what makes the real
-/// search converge. Counting only the reach cap as capped settles this test within
-/// 0.76 mm in 10 iterations, but then the default request's search ends
-/// non-stationary and `zmp_error_threshold: 0.001` falls back to the reach ladder.
-/// (Session 9: with that counting and the loop converging only where the search is at
-/// rest, the default plan's search is stationary but its knee shaping then leaves a
-/// 3.8 mm ZMP error max and the plan costs 1.5 times as long; releasing a held sample
-/// where the index is lower one step below makes this search cycle between the
-/// closing's raise and the release for 40 iterations.)
+/// search converge. Holding only where the cap's own envelope set the height (or
+/// lowered a sample whose field wants up), and freezing the heights once the search
+/// is stationary, settles this test (session 19, branch `landing-knot`); but the
+/// honest KSI then bends the landing knee on the default request, and the knee
+/// shaping needs a landing knot to keep 2 spells a cycle, which costs the rolling
+/// plan of issue 16 its 35 % (the session 19 note has the figures).
 #[test]
 #[ignore = "the search holds envelope-touched samples at the cap (issue 14, open)"]
 fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
@@ -94,7 +96,7 @@ fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
     let f: SyntheticIndex = synthetic_bowl;
     let probe = SearchProbe {
         synthetic: Some(f),
-        ..Default::default()
+        skip_knee_shaping: true,
     };
     let out = plan_straight_leg_with(&m, &spec, SwingPath::Standard, &mut |_| true, probe).unwrap();
     assert_eq!(out.metrics.height_search.as_deref(), Some("index"));
