@@ -11,6 +11,8 @@ mkdir -p "$log_dir"
 
 step() { printf '\n==> %s\n' "$*"; }
 
+bash scripts/preflight.sh
+
 step "cargo test (unit and integration tests, debug build, SQLite)"
 cargo test --all-targets 2>&1 | tee "$log_dir/cargo-test.log"
 
