@@ -85,7 +85,7 @@ fn synthetic_bowl(waist: &Isometry3<f64>, _stance_reach: f64) -> f64 {
 /// capped and is then held at the bound for good, which is also what makes the real
 /// search converge. Holding only where the cap's own envelope set the height (or
 /// lowered a sample whose field wants up), and freezing the heights once the search
-/// is stationary, settles this test (session 19, branch `landing-knot`); but the
+/// is stationary, settles this test (session 19); but the
 /// honest KSI then bends the landing knee on the default request, and the knee
 /// shaping needs a landing knot to keep 2 spells a cycle, which costs the rolling
 /// plan of issue 16 its 35 % (the session 19 note has the figures).
