@@ -85,10 +85,13 @@ fn synthetic_bowl(waist: &Isometry3<f64>, _stance_reach: f64) -> f64 {
 /// capped and is then held at the bound for good, which is also what makes the real
 /// search converge. Holding only where the cap's own envelope set the height (or
 /// lowered a sample whose field wants up), and freezing the heights once the search
-/// is stationary, settles this test (session 19); but the
-/// honest KSI then bends the landing knee on the default request, and the knee
-/// shaping needs a landing knot to keep 2 spells a cycle, which costs the rolling
-/// plan of issue 16 its 35 % (the session 19 note has the figures).
+/// is stationary, settles this test (session 19); but the honest KSI then bends the
+/// landing knee on the default request, and the knee shaping needs a landing knot to
+/// keep 2 spells a cycle, which costs the rolling plan of issue 16 its 35 %. Circle
+/// points within 3e-3 of the best counting as ties that go to the higher point keep
+/// the energy (and this test, with an index of |z - Z| / L, comes within 1.01 mm), but
+/// OP3's rolling plan then leaves a 5.2 mm ZMP error (the session 19 note has the
+/// figures).
 #[test]
 #[ignore = "the search holds envelope-touched samples at the cap (issue 14, open)"]
 fn a_synthetic_index_settles_at_its_minimum_below_the_cap() {
