@@ -88,6 +88,30 @@ pub struct Tuning {
     pub rprop_min_step: f64,
     /// Largest search step, share of L. Default 0.02 (4 mm on hoap1, the trust region).
     pub rprop_max_step: f64,
+    /// Circle points whose index is within this times step / L of the best one
+    /// count as ties, and a tie goes to the highest point (`straight_leg::
+    /// circle_search`; the paper's rule ii, raise the body, where the index cannot
+    /// tell the points apart): a slope of KSI or KTI (lengths over L) per share of L
+    /// moved, dimensionless, so a tie scales with the robot and the step. A V-shaped
+    /// index of slope 1 per L rests within about (1 + this) / 2 of the final step of
+    /// its minimum, and from 1 on its upward neighbour always ties, so it climbs to
+    /// the cap. Default 0.5, the only value of these that keeps every figure below
+    /// (`height_search_tests`, `urdf::plan_tests`; hoap1's default request with
+    /// `index`, `gaitplan plan`):
+    /// - 0: the KTI plan keeps a 3.63 mm ZMP error max (above DESIGN's 3 mm) at
+    ///   13.52 J a cycle, and `zmp_error_threshold: 0.0005` falls back to the reach
+    ///   ladder (the search does not settle within 100 iterations);
+    /// - 0.3: 12.86 J, but OP3 leaning 7 deg keeps 1.5 straight spells a cycle (issue
+    ///   13 asks 2) and the 0.0005 threshold falls back as at 0;
+    /// - 0.5: 12.87 J, 30 iterations, KTI's waist 233 um from KSI's, the 0.0005
+    ///   threshold settles in 73 iterations, a synthetic |z - Z| / L index 0.63 mm
+    ///   from its minimum at most;
+    /// - 0.7: the synthetic index 1.14 mm from its minimum; 1: 4.0 mm, at the cap.
+    ///
+    /// (Measured with the hold and rest rules of `straight_leg::StraightLegHooks`;
+    /// an absolute tie of 3e-3, independent of the step, kept OP3's rolling plan at
+    /// a 5.2 mm ZMP error.)
+    pub circle_tie_slope: f64,
     /// Weight of the x part of Delta P_min added to the COG target's x correction.
     /// Default 0: the x part moves the COG, which the first loop (Eq. 13 to 16)
     /// immediately pulls back to the ZMP reference; the x freedom belongs to the ZMP
@@ -246,6 +270,7 @@ pub const TUNING: Tuning = Tuning {
     rprop_shrink: 0.5,
     rprop_min_step: 2.5e-5,
     rprop_max_step: 0.02,
+    circle_tie_slope: 0.5,
     delta_p_x_weight: 0.0,
     waist_gain: WaistGain {
         shrink: 0.5,

@@ -38,13 +38,18 @@
 //!   of the cap once the x/y loop has settled and |e_zmp| > e_th. The lowering is
 //!   smoothed by Eq. 19 with a large k, and the field's dips below the bound get the
 //!   opening's curvature bound upwards too (a closing), so no one-sample dent puts a
-//!   z'' spike into the multi-body ZMP (Eq. 7's g + z''). A held sample stays held
-//!   and the lowering only deepens, so the search cannot cycle; a sample whose last
-//!   lowering did not bring its ZMP error down (`lowering_progress`) is lowered no
-//!   more. It is stationary when no probe moves and -Delta H acts nowhere, and the
-//!   loop converges only where it is (`LoopHooks::settled`), so a converged search
-//!   is a stationary one.
-//!   hoap1 default request: 21 iterations. Where its loop does not converge within
+//!   z'' spike into the multi-body ZMP (Eq. 7's g + z''). The cap holds a sample
+//!   where its own envelope set the height, or where the envelope lowered a sample
+//!   the field would raise (or held already) by less than its step; the lowering
+//!   only deepens, so the search cannot cycle; a sample whose last lowering did not
+//!   bring its ZMP error down (`lowering_progress`) is lowered no more. Circle points
+//!   within `circle_tie_slope` x step / L of the best tie and go to the highest (the
+//!   paper's rule ii). It is stationary when no probe moves (or moves at the
+//!   smallest step, or against the bounds of z) and -Delta H acts nowhere; from then
+//!   on the heights stay and the loop settles x and y, and it converges only where
+//!   the search is stationary (`LoopHooks::settled`), so a converged search is a
+//!   stationary one.
+//!   hoap1 default request: 30 iterations. Where its loop does not converge within
 //!   `options.max_iterations`, the reach ladder makes the plan and
 //!   `metrics.height_search` says `reach:<envelope>`.
 //! - `reach`: the target is the envelope itself, the first of `TUNING.envelopes`
@@ -98,22 +103,37 @@ pub const CIRCLE_DIRECTIONS: [(f64, f64); 8] = {
 
 /// Delta P_min (Fig. 6): evaluates `index(dx, dz)` at the current point (0, 0) and at
 /// the 8 points of the circle of radius `radius` around it in the x-z plane, and
-/// returns the displacement of the best one ((0, 0) when the current point is best or
-/// ties). `index` returns `None` where the displaced posture is not reachable; such a
-/// point is skipped.
-pub fn circle_search(radius: f64, mut index: impl FnMut(f64, f64) -> Option<f64>) -> (f64, f64) {
-    let mut best = (0.0, 0.0);
-    let mut best_value = index(0.0, 0.0).unwrap_or(f64::INFINITY);
-    for (cx, cz) in CIRCLE_DIRECTIONS {
+/// returns the displacement of the best one. `index` returns `None` where the
+/// displaced posture is not reachable; such a point is skipped.
+///
+/// Points whose index is within `tie` of the best (the index's own units; KSI and KTI
+/// are lengths over the leg length L, so a tie is scale-free) count as ties, and a tie
+/// goes to the highest point, the current point before the circle's among equals: the
+/// paper's rule ii (raise the body where the index allows it, for the straighter
+/// knee) where the index cannot tell the points apart.
+pub fn circle_search(
+    radius: f64,
+    tie: f64,
+    mut index: impl FnMut(f64, f64) -> Option<f64>,
+) -> (f64, f64) {
+    let mut points = [(0.0, 0.0, f64::INFINITY); 9];
+    points[0].2 = index(0.0, 0.0).unwrap_or(f64::INFINITY);
+    for (point, (cx, cz)) in points[1..].iter_mut().zip(CIRCLE_DIRECTIONS) {
         let (dx, dz) = (radius * cx, radius * cz);
-        if let Some(v) = index(dx, dz)
-            && v < best_value
-        {
-            best_value = v;
-            best = (dx, dz);
+        *point = (dx, dz, index(dx, dz).unwrap_or(f64::INFINITY));
+    }
+    let best = points.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
+    if !best.is_finite() {
+        return (0.0, 0.0);
+    }
+    let mut pick = (0.0, 0.0, f64::NEG_INFINITY);
+    for &(dx, dz, v) in &points {
+        // (strictly higher: among equal heights the first, the current point first)
+        if v <= best + tie && dz > pick.2 {
+            pick = (dx, dz, dz);
         }
     }
-    best
+    (pick.0, pick.1)
 }
 
 /// Eq. 19 smoothing of a per-sample target field `d` (one axis), in the form DESIGN 1.3
@@ -357,9 +377,11 @@ struct IndexSearch {
     step: Vec<f64>,
     /// Last nonzero sign of each sample's field (-1, 1; 0 before any or after a flip).
     sign: Vec<i8>,
-    /// Whether the reach cap or its envelope, not the field, set each sample's height
-    /// at the last iteration (the envelope's height differs from what the field
-    /// asked for, either way); such a sample is held at its bound from then on.
+    /// Whether the reach cap held each sample at the last iteration: its height is at
+    /// the cap's own envelope (the opening of the bound), or the envelope lowered it
+    /// where the field wanted it up or it was held already. Such a sample is held at
+    /// its bound at the next iteration. (A sample that only the closing raised, or
+    /// that the opening lowered on its way down, is not capped: the field sets it.)
     capped: Vec<bool>,
     /// The field's sign before Rprop at the last iteration (0: the current point is
     /// the best on the circle, or nothing acts).
@@ -390,6 +412,11 @@ struct IndexSearch {
     /// Replaces the knee index (tests).
     synthetic: Option<SyntheticIndex>,
     report: SearchReport,
+    /// Set once the search is stationary: from then on the heights stay as they are
+    /// and the loop settles x and y on them. (Without it, samples that the opening
+    /// lowered just past a touch-down creep by about 1 um an iteration on hoap1, and
+    /// a tight `tolerance` of 2e-5 never converges.)
+    frozen: bool,
 }
 
 /// One evaluated posture: COG and per-leg knee (point, axis) and lower-leg bodies.
@@ -460,6 +487,7 @@ impl<'a> StraightLegHooks<'a> {
                 clamped: 0,
                 synthetic: None,
                 report: SearchReport::default(),
+                frozen: false,
             }),
         }
     }
@@ -500,8 +528,10 @@ impl<'a> StraightLegHooks<'a> {
     ///   clamp: the waist at the highest z every leg reaches less the height margin).
     ///   A sample's step grows by `rprop_grow` while the sign of its z field holds
     ///   and shrinks by `rprop_shrink` where it flips, that iteration's move then
-    ///   skipped (iRprop-); the steps stay within [`rprop_min_step`,
-    ///   `rprop_max_step`] x L.
+    ///   skipped (iRprop-), and once where it comes to rest after moving; the steps
+    ///   stay within [`rprop_min_step`, `rprop_max_step`] x L. Points within
+    ///   `circle_tie_slope` x step / L of the best count as ties, which go to the
+    ///   highest point ([`circle_search`]).
     /// - Where the reach cap (Eq. 21, or its envelope) or the lowered ceiling holds
     ///   the sample, no probe: the target is the bound. There, once the x/y first
     ///   loop has settled (its sum |e_g| below `lowering_gate` x tolerance) and
@@ -580,7 +610,9 @@ impl<'a> StraightLegHooks<'a> {
                 let zmp_ref = inputs.zmp_ref[t];
                 let top = all_reach - margin;
                 let synthetic = search.synthetic;
-                let (bx, bz) = circle_search(step, |dx, dz| {
+                // (the index moves by about its slope x step / L between points)
+                let tie = TUNING.circle_tie_slope * step / scale;
+                let (bx, bz) = circle_search(step, tie, |dx, dz| {
                     let mut p = waist;
                     p.translation.vector += Vector3::new(dx, 0.0, dz);
                     // Eq. 21: above every leg's reach the waist takes the clamp.
@@ -627,6 +659,14 @@ impl<'a> StraightLegHooks<'a> {
                     applied = 0;
                     memory = 0;
                 }
+            }
+            // A sample that comes to rest after moving has the best point of its
+            // circle at its centre, so the index's minimum (or the highest of its
+            // ties) lies within the circle: its step halves once, as at a flip, and the
+            // rest point is then within about (1 + tie slope) / 2 of that step.
+            if !held && raw == 0 && last != 0 {
+                new_step = (step * TUNING.rprop_shrink).max(min_step);
+                memory = 0;
             }
             search.raw[t] = raw;
             search.sign[t] = memory;
@@ -836,16 +876,31 @@ impl StraightLegHooks<'_> {
     fn report_search(&mut self) {
         let n = self.smoothed.len();
         if let Some(search) = self.search.as_mut() {
-            // The cap (or its envelope), not the field, set the height where it
-            // differs from what the field asked for. Stationary (DESIGN 1.4): the current
-            // point is the best on the circle of the sample's step, or the cap holds
-            // a sample the field would raise; -Delta H acts nowhere (where it acted
-            // the ZMP error was above e_th).
+            // Stationary (DESIGN 1.4) at every sample: the current point is the best
+            // on the circle of the sample's step (ties within `TUNING.circle_tie_slope`
+            // going to the highest point), or the step is the smallest, or the
+            // height's bounds undo the field's step (the cap or the opening lowers a
+            // sample the field would raise, the closing raises one it would lower:
+            // the bounded curvature of z holds it); and -Delta H acts nowhere (where
+            // it acted the ZMP error was above e_th).
+            let min_step = TUNING.rprop_min_step * self.model.leg_scale();
             let (mut step_max, mut stationary) = (0.0f64, true);
             for t in 0..n {
-                search.capped[t] = self.smoothed[t] < self.desired[t] - 1e-9
-                    || self.smoothed[t] > self.desired[t] + 1e-9;
-                let at_rest = (search.raw[t] == 0 || (search.raw[t] > 0 && search.capped[t]))
+                let bound = self.bound_envelope.get(t).unwrap_or(&self.bound[t]);
+                let raised = self.smoothed[t] > self.desired[t] + 1e-9;
+                let lowered = self.smoothed[t] < self.desired[t] - 1e-9;
+                // (a held sample that the opening took more than its step below the
+                // bound is free again: the field can act there)
+                let near_bound = self.smoothed[t] >= bound - search.step[t];
+                search.capped[t] = self.smoothed[t] >= bound - 1e-9
+                    || (lowered && (search.raw[t] > 0 || search.held[t]) && near_bound);
+                // (at the smallest step a sample whose field still flips moves by less
+                // than the loop's waist tolerance: at rest, `TUNING.rprop_min_step`)
+                let at_smallest_step = search.step[t] <= min_step * (1.0 + 1e-9);
+                let at_rest = (search.raw[t] == 0
+                    || at_smallest_step
+                    || (search.raw[t] > 0 && lowered)
+                    || (search.raw[t] < 0 && raised))
                     && !search.wants_lower[t];
                 if !at_rest {
                     stationary = false;
@@ -1103,9 +1158,9 @@ impl LoopHooks for StraightLegHooks<'_> {
         inputs: &LoopInputs,
         state: &mut LoopState,
     ) -> Result<(), PlanError> {
-        if self.stage.is_shaping() {
-            // The heights are the search's, reshaped only by the knee limits; the
-            // first loop corrects x and y.
+        if self.stage.is_shaping() || self.search.as_ref().is_some_and(|s| s.frozen) {
+            // The heights are the search's (reshaped only by the knee limits when
+            // shaping); the first loop corrects x and y.
             return Ok(());
         }
         let n = state.len();
@@ -1180,6 +1235,9 @@ impl LoopHooks for StraightLegHooks<'_> {
         self.apply_envelope(inputs.dt);
         let max_step = TUNING.max_height_step * self.model.leg_scale();
         self.report_search();
+        if let Some(search) = self.search.as_mut() {
+            search.frozen = search.report.stationary;
+        }
         for t in 0..n {
             let step = (self.smoothed[t] - state.cog_target[t][2]).clamp(-max_step, max_step);
             state.correction[t][2] = step;
@@ -1598,18 +1656,36 @@ mod tests {
         // points the one at 45 deg (18 deg off) beats the one straight up (27 deg off)
         let target = (0.01, 0.02);
         let f = |dx: f64, dz: f64| Some(((dx - target.0).powi(2) + (dz - target.1).powi(2)).sqrt());
-        let (dx, dz) = circle_search(0.002, f);
+        let (dx, dz) = circle_search(0.002, 0.0, f);
         assert_relative_eq!(dx, 0.002 * std::f64::consts::FRAC_1_SQRT_2, epsilon = 1e-15);
         assert_relative_eq!(dz, dx, epsilon = 1e-15);
         // at the minimum the current point wins
         assert_eq!(
-            circle_search(0.002, |dx, dz| Some(dx * dx + dz * dz)),
+            circle_search(0.002, 0.0, |dx, dz| Some(dx * dx + dz * dz)),
             (0.0, 0.0)
         );
         // unreachable points are skipped
-        let (dx, dz) = circle_search(0.002, |dx, dz| (dz <= 0.0).then_some(-dx));
+        let (dx, dz) = circle_search(0.002, 0.0, |dx, dz| (dz <= 0.0).then_some(-dx));
         assert!(dz <= 0.0 && dx > 0.0);
         assert_relative_eq!(dx, 0.002, epsilon = 1e-15);
+    }
+
+    #[test]
+    fn circle_search_gives_ties_to_the_highest_point() {
+        // a valley whose minimum lies 1.5 mm below the current point, shallow in z
+        let bowl = |dx: f64, dz: f64| Some(dx.abs() + 0.1 * (dz + 0.0015).abs());
+        // without a tie: straight down
+        assert_eq!(circle_search(0.002, 0.0, bowl), (0.0, -0.002));
+        // the current point is 1e-4 worse than the best (the point below): a tie of
+        // 2e-4 keeps it (the point above, 3e-4 worse, is not a tie)
+        assert_eq!(circle_search(0.002, 2e-4, bowl), (0.0, 0.0));
+        // with a tie of 4e-4 the point straight above wins
+        assert_eq!(circle_search(0.002, 4e-4, bowl), (0.0, 0.002));
+        // equal values: the current point before the circle's at its height (x +-r)
+        assert_eq!(
+            circle_search(0.002, 0.0, |_, dz| Some(dz.abs())),
+            (0.0, 0.0)
+        );
     }
 
     #[test]
