@@ -69,8 +69,8 @@ fn largest_difference(a: &[f64], b: &[f64]) -> (f64, usize) {
 const SYNTHETIC_Z: f64 = 0.260;
 
 /// |z - Z| / L: like KSI and KTI a length over the leg length, falling by 1 per L
-/// towards its minimum (a V, so its slope does not vanish there and the tie of the
-/// circle search keeps a point within tie x L of it).
+/// towards its minimum (a V: its slope stays above `TUNING.circle_tie_slope` down to
+/// the minimum, so no tie holds the waist up short of it).
 fn synthetic_bowl(waist: &Isometry3<f64>, _stance_reach: f64) -> f64 {
     let leg = crate::gait::robot::hoap1::model().leg(Side::Left).length();
     (waist.translation.vector.z - SYNTHETIC_Z).abs() / leg

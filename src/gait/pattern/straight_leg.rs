@@ -378,10 +378,11 @@ struct IndexSearch {
     /// Last nonzero sign of each sample's field (-1, 1; 0 before any or after a flip).
     sign: Vec<i8>,
     /// Whether the reach cap held each sample at the last iteration: its height is at
-    /// the cap's own envelope (the opening of the bound), or the envelope lowered it
-    /// where the field wanted it up or it was held already. Such a sample is held at
-    /// its bound at the next iteration. (A sample that only the closing raised, or
-    /// that the opening lowered on its way down, is not capped: the field sets it.)
+    /// the cap's own envelope (the opening of the bound), or the envelope lowered it,
+    /// by less than the sample's step, where the field wanted it up or it was held
+    /// already. Such a sample is held at its bound at the next iteration. (A sample
+    /// that only the closing raised, or that the opening lowered on its way down or
+    /// by more than its step, is not capped: the field sets it.)
     capped: Vec<bool>,
     /// The field's sign before Rprop at the last iteration (0: the current point is
     /// the best on the circle, or nothing acts).
