@@ -126,14 +126,15 @@ pub fn circle_search(
     if !best.is_finite() {
         return (0.0, 0.0);
     }
-    let mut pick = (0.0, 0.0, f64::NEG_INFINITY);
+    // (the best itself is a tie, so some point is picked)
+    let mut pick = (0.0, f64::NEG_INFINITY);
     for &(dx, dz, v) in &points {
         // (strictly higher: among equal heights the first, the current point first)
-        if v <= best + tie && dz > pick.2 {
-            pick = (dx, dz, dz);
+        if v <= best + tie && dz > pick.1 {
+            pick = (dx, dz);
         }
     }
-    (pick.0, pick.1)
+    pick
 }
 
 /// Eq. 19 smoothing of a per-sample target field `d` (one axis), in the form DESIGN 1.3
