@@ -413,12 +413,10 @@ struct IndexSearch {
     clamped: usize,
     /// Replaces the knee index (tests).
     synthetic: Option<SyntheticIndex>,
+    /// What the last iteration found. Once it is stationary it stays so: the heights
+    /// stay as they are and the loop settles x and y on them
+    /// ([`LoopHooks::adjust_correction`] no longer runs the search).
     report: SearchReport,
-    /// Set once the search is stationary: from then on the heights stay as they are
-    /// and the loop settles x and y on them. (Without it, samples that the opening
-    /// lowered just past a touch-down creep by about 1 um an iteration on hoap1, and
-    /// a tight `tolerance` of 2e-5 never converges.)
-    frozen: bool,
 }
 
 /// One evaluated posture: COG and per-leg knee (point, axis) and lower-leg bodies.
@@ -489,7 +487,6 @@ impl<'a> StraightLegHooks<'a> {
                 clamped: 0,
                 synthetic: None,
                 report: SearchReport::default(),
-                frozen: false,
             }),
         }
     }
@@ -1160,9 +1157,12 @@ impl LoopHooks for StraightLegHooks<'_> {
         inputs: &LoopInputs,
         state: &mut LoopState,
     ) -> Result<(), PlanError> {
-        if self.stage.is_shaping() || self.search.as_ref().is_some_and(|s| s.frozen) {
+        if self.stage.is_shaping() || self.search.as_ref().is_some_and(|s| s.report.stationary) {
             // The heights are the search's (reshaped only by the knee limits when
-            // shaping); the first loop corrects x and y.
+            // shaping); the first loop corrects x and y. A stationary search keeps its
+            // heights: without that, samples that the opening lowered just past a
+            // touch-down creep by about 1 um an iteration on hoap1, and a tight
+            // `tolerance` of 2e-5 never converges.
             return Ok(());
         }
         let n = state.len();
@@ -1237,9 +1237,6 @@ impl LoopHooks for StraightLegHooks<'_> {
         self.apply_envelope(inputs.dt);
         let max_step = TUNING.max_height_step * self.model.leg_scale();
         self.report_search();
-        if let Some(search) = self.search.as_mut() {
-            search.frozen = search.report.stationary;
-        }
         for t in 0..n {
             let step = (self.smoothed[t] - state.cog_target[t][2]).clamp(-max_step, max_step);
             state.correction[t][2] = step;
