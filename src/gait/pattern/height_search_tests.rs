@@ -350,3 +350,27 @@ fn the_clamp_share_counts_the_samples_at_the_eq21_clamp() {
     );
     assert!(reported > 0.5 && reported < 0.95, "{reported}");
 }
+
+/// `delta_h` and `height_smoothing_k` change the index plan they apply to (the other
+/// three options have their own tests above). hoap1 default request: doubling Delta
+/// H moves the waist by 122 um at most (-Delta H acts where the knee is straight and
+/// the transient ZMP error is above e_th), doubling k by 43 um.
+#[test]
+fn delta_h_and_the_smoothing_k_move_the_waist() {
+    let (_, defaults) = hoap1_spec(|_| {});
+    let (delta_h, k) = (
+        defaults.options.delta_h.unwrap(),
+        defaults.options.height_smoothing_k.unwrap(),
+    );
+    let (_, default) = index_plan(|_| {});
+    for (name, plan) in [
+        ("delta_h", index_plan(|o| o.delta_h = Some(2.0 * delta_h)).1),
+        (
+            "height_smoothing_k",
+            index_plan(|o| o.height_smoothing_k = Some(2.0 * k)).1,
+        ),
+    ] {
+        let (d, t) = largest_difference(&waist_z(&default), &waist_z(&plan));
+        assert!(d > 1e-5, "{name} doubled: {d} m at most (sample {t})");
+    }
+}
