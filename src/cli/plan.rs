@@ -4,10 +4,10 @@
 //! Exit codes: 0 planned, 1 the plan failed (e.g. a joint limit), 2 bad input.
 
 use super::{MethodArg, PlanArgs};
-use crate::gait::output::{PlanOutput, Trajectory};
+use crate::gait::output::{Metrics, PlanOutput, Trajectory};
 use crate::gait::planner;
 use crate::gait::robot::robots;
-use crate::gait::spec::Method;
+use crate::gait::spec::{HeightSearch, Method, PlanSpec};
 use crate::request::{PlanRequest, ValidationError};
 use std::io::Write;
 use std::path::Path;
@@ -213,14 +213,15 @@ pub fn run(args: &PlanArgs) -> i32 {
             return 1;
         }
     }
-    eprint!("{}", summary(&spec.robot, spec.method, &out));
+    eprint!("{}", summary(&spec, &out));
     if let Some(tables) = super::table::straight_leg_report(&model, &out) {
         eprint!("\n{tables}");
     }
     0
 }
 
-fn summary(robot: &str, method: Method, out: &PlanOutput) -> String {
+fn summary(spec: &PlanSpec, out: &PlanOutput) -> String {
+    let (robot, method) = (&spec.robot, spec.method);
     let m = &out.metrics;
     let first = out
         .iterations
@@ -240,7 +241,7 @@ fn summary(robot: &str, method: Method, out: &PlanOutput) -> String {
         "{robot}, {method:?}: {} samples, {:.2} s of walking, planned in {:.3} s\n  \
          {} iterations ({:?}); ZMP error RMS {:.3} mm (iteration 0: {:.3} mm), max {:.3} mm; \
          ZMP at least {:.1} mm inside the support polygon\n  \
-         waist height {:.4}..{:.4} m; smallest stance-knee bend {:.1} deg\n{roll}",
+         waist height {:.4}..{:.4} m; smallest stance-knee bend {:.1} deg\n{}{roll}",
         m.samples,
         m.duration_s,
         m.compute_s,
@@ -253,6 +254,31 @@ fn summary(robot: &str, method: Method, out: &PlanOutput) -> String {
         m.waist_height_min_m,
         m.waist_height_max_m,
         m.knee_bend_min_deg,
+        height_search_line(spec.options.height_search, m),
+    )
+}
+
+/// What made a straight-leg plan's waist height (DESIGN 1.4), and, where `index` was
+/// asked for but the reach ladder made the plan, that it did: the JSON says so only
+/// in `metrics.height_search`.
+fn height_search_line(requested: Option<HeightSearch>, m: &Metrics) -> String {
+    let Some(made_by) = &m.height_search else {
+        return String::new();
+    };
+    let shaped = match m.knee_shaped {
+        Some(true) => "knees shaped",
+        Some(false) => "knees not shaped (the search's plan)",
+        None => "",
+    };
+    let fallback = if requested == Some(HeightSearch::Index) && made_by != "index" {
+        " (a fallback: the index search failed, did not converge within \
+         options.max_iterations or left a joint outside its limits)"
+    } else {
+        ""
+    };
+    format!(
+        "  height search {made_by}{fallback}; {shaped}; {} iterations run over all attempts\n",
+        m.iterations_run
     )
 }
 
@@ -445,7 +471,7 @@ mod tests {
         let rolling = req.resolve(&m).unwrap();
         let text = |spec: &crate::gait::spec::PlanSpec| {
             let out = planner::plan(&m, spec, &mut |_| true).unwrap();
-            (summary("hoap1", spec.method, &out), out.metrics.swing_path)
+            (summary(spec, &out), out.metrics.swing_path)
         };
         let (f, _) = text(&fixed);
         assert!(!f.contains("swing path"), "{f}");
@@ -454,5 +480,40 @@ mod tests {
             r.contains(&format!("swing path {}", path.name())) && r.contains("waist roll up to"),
             "{r}"
         );
+    }
+
+    /// The summary names what made a straight-leg plan's waist height, and says where
+    /// the reach ladder stood in for an index search that did not converge.
+    #[test]
+    fn summary_names_the_height_search_and_a_fallback() {
+        let m = hoap1::model();
+        let mut req = PlanRequest::default_request();
+        req.regular_gait_mut().unwrap().steps = Some(2);
+        let text = |req: &PlanRequest| {
+            let spec = req.resolve(&m).unwrap();
+            let out = planner::plan(&m, &spec, &mut |_| true).unwrap();
+            (summary(&spec, &out), out.metrics.height_search)
+        };
+        let (index, made_by) = text(&req);
+        assert_eq!(made_by.as_deref(), Some("index"));
+        assert!(
+            index.contains("height search index; knees") && !index.contains("fallback"),
+            "{index}"
+        );
+        // Eight iterations are too few for the index search (2 steps: 24) and for the
+        // reach ladder, whose widest envelope's unconverged plan stands.
+        req.options = Some(PlanOptions {
+            max_iterations: Some(8),
+            ..Default::default()
+        });
+        let (fallback, made_by) = text(&req);
+        let made_by = made_by.unwrap();
+        assert!(made_by.starts_with("reach:"), "{made_by}");
+        assert!(
+            fallback.contains(&format!("height search {made_by} (a fallback")),
+            "{fallback}"
+        );
+        let (constant, _) = text(&two_step_constant_height());
+        assert!(!constant.contains("height search"), "{constant}");
     }
 }
