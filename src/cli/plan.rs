@@ -266,8 +266,8 @@ fn height_search_line(requested: Option<HeightSearch>, m: &Metrics) -> String {
         return String::new();
     };
     let shaped = match m.knee_shaped {
-        Some(true) => "knees shaped",
-        Some(false) => "knees not shaped (the search's plan)",
+        Some(true) => "; knees shaped",
+        Some(false) => "; knees not shaped (the search's plan)",
         None => "",
     };
     let fallback = if requested == Some(HeightSearch::Index) && made_by != "index" {
@@ -277,7 +277,7 @@ fn height_search_line(requested: Option<HeightSearch>, m: &Metrics) -> String {
         ""
     };
     format!(
-        "  height search {made_by}{fallback}; {shaped}; {} iterations run over all attempts\n",
+        "  height search {made_by}{fallback}{shaped}; {} iterations run over all attempts\n",
         m.iterations_run
     )
 }
