@@ -3,6 +3,7 @@
 pub mod plan;
 pub mod sweep;
 pub mod sweep_roll;
+pub mod sweep_zmp;
 pub mod table;
 
 use clap::{Parser, Subcommand};

@@ -48,6 +48,12 @@ pub struct SweepArgs {
     /// attitude, the reference. Comma-separated; `--bends` is then not used.
     #[arg(long, value_name = "DEG,DEG,...", value_parser = super::sweep_roll::parse_roll_limits)]
     pub roll_limits: Option<super::sweep_roll::RollLimits>,
+    /// Sweep `options.zmp_sweep` instead (DESIGN 1.1): each value, m, plans the
+    /// straight-leg plan with its baseline at the request's baseline bend and reports
+    /// the knees' energy saving with the rest. Comma-separated; `--bends` is then not
+    /// used.
+    #[arg(long, value_name = "M,M,...", value_parser = super::sweep_zmp::parse_zmp_sweeps, conflicts_with = "roll_limits")]
+    pub zmp_sweeps: Option<super::sweep_zmp::ZmpSweeps>,
 }
 
 /// The baseline knee bends of a sweep, deg, ascending, distinct.
@@ -65,26 +71,55 @@ pub fn parse_bends(text: &str) -> Result<Bends, String> {
     .map(Bends)
 }
 
-/// A comma-separated list of degrees (`--bends`, `--roll-limits`): each entry a
-/// number that `valid` accepts (it gets the entry's text and value and says why not),
-/// none empty, none twice; sorted ascending.
+/// A comma-separated list of degrees (`--bends`, `--roll-limits`): see
+/// [`parse_number_list`].
 pub fn parse_degree_list(
     text: &str,
+    valid: impl Fn(&str, f64) -> Result<(), String>,
+) -> Result<Vec<f64>, String> {
+    parse_number_list(text, Unit::DEGREES, valid)
+}
+
+/// The unit of a list argument, as its messages name it.
+pub struct Unit {
+    /// "deg", "m".
+    pub symbol: &'static str,
+    /// "degrees", "metres".
+    pub plural: &'static str,
+    /// An example list, "20,40,60".
+    pub example: &'static str,
+}
+
+impl Unit {
+    pub const DEGREES: Unit = Unit {
+        symbol: "deg",
+        plural: "degrees",
+        example: "20,40,60",
+    };
+}
+
+/// A comma-separated list of numbers in `unit`: each entry a number that `valid`
+/// accepts (it gets the entry's text and value and says why not), none empty, none
+/// twice; sorted ascending.
+pub fn parse_number_list(
+    text: &str,
+    unit: Unit,
     valid: impl Fn(&str, f64) -> Result<(), String>,
 ) -> Result<Vec<f64>, String> {
     let mut out: Vec<f64> = Vec::new();
     for part in text.split(',').map(str::trim) {
         if part.is_empty() {
             return Err(format!(
-                "empty entry in '{text}': give degrees separated by commas, e.g. 20,40,60"
+                "empty entry in '{text}': give {} separated by commas, e.g. {}",
+                unit.plural, unit.example
             ));
         }
         let v: f64 = part
             .parse()
-            .map_err(|_| format!("'{part}' is not a number of degrees"))?;
+            .map_err(|_| format!("'{part}' is not a number of {}", unit.plural))?;
         valid(part, v)?;
         if out.contains(&v) {
-            return Err(format!("{part} deg is given twice"));
+            return Err(format!("{part} {} is given twice", unit.symbol));
         }
         out.push(v);
     }
@@ -123,7 +158,7 @@ pub struct Saving {
 }
 
 impl Saving {
-    fn of(baseline: Option<f64>, straight_leg: Option<f64>) -> Self {
+    pub fn of(baseline: Option<f64>, straight_leg: Option<f64>) -> Self {
         Saving {
             baseline,
             straight_leg,
@@ -519,6 +554,9 @@ pub fn run(args: &SweepArgs) -> i32 {
     if let Some(limits) = &args.roll_limits {
         return run_roll(&model, &req, &limits.0);
     }
+    if let Some(sweeps) = &args.zmp_sweeps {
+        return run_zmp(&model, &req, &sweeps.0);
+    }
     // The request must be valid apart from the bend, and every bend valid, before
     // anything is planned.
     let bends = &args.bends.0;
@@ -571,6 +609,21 @@ fn run_roll(model: &Model, req: &PlanRequest, limits: &[f64]) -> i32 {
     emit(&report, &human(&report), planned)
 }
 
+/// `--zmp-sweeps`: every value valid before anything is planned; JSON on stdout, the
+/// table on stderr.
+fn run_zmp(model: &Model, req: &PlanRequest, sweeps: &[f64]) -> i32 {
+    use super::sweep_zmp::{human, request_with_sweep, sweep_zmp};
+    for &s in sweeps {
+        if let Err(e) = request_with_sweep(req, s).resolve(model) {
+            print_validation(&e);
+            return 2;
+        }
+    }
+    let report = sweep_zmp(model, req, sweeps);
+    let planned = report.rows.iter().any(|r| r.figures.is_some());
+    emit(&report, &human(&report), planned)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -613,6 +666,7 @@ mod tests {
             robot_urdf: None,
             bends: parse_bends("20,500").unwrap(),
             roll_limits: None,
+            zmp_sweeps: None,
         };
         assert_eq!(run(&args), 2);
     }

@@ -242,3 +242,56 @@ fn the_smooth_waist_shapes_the_knees_where_the_limiter_does_not_settle() {
         assert_knee_physics(label, &model, a, j, &out);
     }
 }
+
+/// The knees' energy saving of one walking cycle (DESIGN 1.5): 1 - (l_knee + r_knee)
+/// of the plan over its baseline's.
+fn knees_saving(out: &PlanOutput) -> f64 {
+    let knees = |m: &crate::gait::output::Metrics| {
+        let joints = m
+            .joint_energy_per_cycle_j
+            .as_ref()
+            .expect("a walking cycle");
+        joints["l_knee"] + joints["r_knee"]
+    };
+    let baseline = out.metrics.baseline.as_ref().expect("a straight-leg plan");
+    1.0 - knees(&out.metrics) / knees(baseline)
+}
+
+/// What bounds the knees' saving on hoap1's default request (README, "What bounds the
+/// knees' saving"): the reach (Eq. 21) at the start of single support, where the
+/// trailing leg, still on the ground and straight, holds the waist below where the
+/// stance leg would be straight. The reach ladder, which puts the waist at the highest
+/// smooth height every leg reaches, saves within 3 points of the index search (48.9 %
+/// and 49.5 %); a ZMP sweep of half the step length puts the COG further back at
+/// lift-off, the two legs share the reach, and the same index search saves 10 points
+/// more (68.3 %).
+#[test]
+fn the_reach_bounds_the_knees_saving_and_a_wider_zmp_sweep_lifts_it() {
+    let (_, index, _, _) = hoap1_plan(PlanOptions::default());
+    let (_, reach, _, _) =
+        hoap1_plan_of(serde_json::json!({"gait": {}, "options": {"height_search": "reach"}}));
+    let (_, wide, _, _) =
+        hoap1_plan_of(serde_json::json!({"gait": {}, "options": {"zmp_sweep": 0.025}}));
+    let (s_index, s_reach, s_wide) = (
+        knees_saving(&index),
+        knees_saving(&reach),
+        knees_saving(&wide),
+    );
+    eprintln!(
+        "knees' saving: index {:.1} %, reach {:.1} %, index at zmp_sweep 0.025 m {:.1} %",
+        100.0 * s_index,
+        100.0 * s_reach,
+        100.0 * s_wide
+    );
+    assert_eq!(index.metrics.height_search.as_deref(), Some("index"));
+    assert_eq!(reach.metrics.height_search.as_deref(), Some("reach"));
+    assert_eq!(wide.metrics.height_search.as_deref(), Some("index"));
+    assert!(
+        (s_index - s_reach).abs() < 0.03,
+        "the index search's knees' saving {s_index:.3} is not within 3 points of the reach cap's {s_reach:.3}"
+    );
+    assert!(
+        s_wide > s_index + 0.10,
+        "zmp_sweep 0.025 m saves {s_wide:.3} at the knees, not 10 points more than the default's {s_index:.3}"
+    );
+}
