@@ -26,7 +26,9 @@ pub enum Command {
     /// Plan offline: metrics JSON on stdout, a human summary on stderr.
     Plan(PlanArgs),
     /// The saving of straight-leg walking against baselines of several knee bends, and
-    /// the bend where it reaches zero: JSON on stdout, a table on stderr.
+    /// the bend where it reaches zero (with `--roll-limits` or `--zmp-sweeps`, against
+    /// the waist roll's limit or the ZMP sweep instead): JSON on stdout, a table on
+    /// stderr.
     Sweep(sweep::SweepArgs),
     /// Print the OpenAPI spec that `serve` serves.
     Openapi,

@@ -303,6 +303,20 @@ fn a_tight_tolerance_converges_by_the_index_search() {
     assert!(last.correction_sum_m < 2e-5, "{}", last.correction_sum_m);
 }
 
+/// A ZMP sweep wider than half the step (0.028 m on the default gait) converges by the
+/// index search, with no failed attempt. Free samples before touch-down push down
+/// against the closing there; while their Rprop steps grew though the closing undid
+/// each descent, the search cycled with a period of about 6 iterations and the reach
+/// ladder made the plan after 100.
+#[test]
+fn a_wide_zmp_sweep_converges_by_the_index_search() {
+    let (_, out) = index_plan(|o| o.zmp_sweep = Some(0.028));
+    let mt = &out.metrics;
+    assert!(mt.converged, "{:?}", mt.stop_reason);
+    assert_eq!(mt.iterations_run, mt.iterations + 1, "a failed attempt ran");
+    assert!(mt.iterations <= 60, "{} iterations", mt.iterations);
+}
+
 /// `metrics.height_clamp_share` is what its doc says: the share of samples whose waist
 /// is within twice the height margin of the stance legs' Eq. 21 reach at the last
 /// iteration, recomputed here from the search's plan (waist and ankles of each

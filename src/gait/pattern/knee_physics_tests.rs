@@ -264,7 +264,7 @@ fn knees_saving(out: &PlanOutput) -> f64 {
 /// smooth height every leg reaches, saves within 3 points of the index search (48.9 %
 /// and 49.5 %); a ZMP sweep of half the step length puts the COG further back at
 /// lift-off, the two legs share the reach, and the same index search saves 10 points
-/// more (68.3 %).
+/// more (68.7 %).
 #[test]
 fn the_reach_bounds_the_knees_saving_and_a_wider_zmp_sweep_lifts_it() {
     let (_, index, _, _) = hoap1_plan(PlanOptions::default());

@@ -390,6 +390,10 @@ struct IndexSearch {
     raw: Vec<i8>,
     /// Whether -Delta H acted at each sample at the last iteration.
     lowered: Vec<bool>,
+    /// Whether the closing undid the field's descent at each sample at the last
+    /// iteration: the field lowered the sample and the closing, whose curvature bound
+    /// forbids that dip, raised it back above the field's target.
+    undone: Vec<bool>,
     /// Whether the reach cap or the lowered ceiling holds each sample at this
     /// iteration (not probed; the target is the bound).
     held: Vec<bool>,
@@ -477,6 +481,7 @@ impl<'a> StraightLegHooks<'a> {
                 capped: vec![false; inputs.len()],
                 raw: vec![0; inputs.len()],
                 lowered: vec![false; inputs.len()],
+                undone: vec![false; inputs.len()],
                 held: vec![false; inputs.len()],
                 wants_lower: vec![false; inputs.len()],
                 low: vec![0.0; inputs.len()],
@@ -526,9 +531,12 @@ impl<'a> StraightLegHooks<'a> {
     ///   circle of the sample's step (probes above every leg's reach take the Eq. 21
     ///   clamp: the waist at the highest z every leg reaches less the height margin).
     ///   A sample's step grows by `rprop_grow` while the sign of its z field holds
-    ///   and shrinks by `rprop_shrink` where it flips, that iteration's move then
-    ///   skipped (iRprop-), and once where it comes to rest after moving; the steps
-    ///   stay within [`rprop_min_step`, `rprop_max_step`] x L. Points within
+    ///   (unless the closing undid its last descent, where it stays: hoap1's default
+    ///   request at `zmp_sweep` 0.0275 to 0.03 m cycled with a period of about 6
+    ///   iterations and fell back to the reach ladder) and shrinks by `rprop_shrink`
+    ///   where it flips, that iteration's move then skipped (iRprop-), and once where
+    ///   it comes to rest after moving; the steps stay within [`rprop_min_step`,
+    ///   `rprop_max_step`] x L. Points within
     ///   `circle_tie_slope` x step / L of the best count as ties, which go to the
     ///   highest point ([`circle_search`]).
     /// - Where the reach cap (Eq. 21, or its envelope) or the lowered ceiling holds
@@ -652,7 +660,13 @@ impl<'a> StraightLegHooks<'a> {
             let mut memory = if raw != 0 { raw } else { last };
             if raw != 0 && last != 0 {
                 if raw == last {
-                    new_step = (step * TUNING.rprop_grow).min(max_step);
+                    // Where the closing undid the last descent the sample did not move
+                    // by its step, so the step does not grow (a growing push against
+                    // the curvature bound deepens the dip of its free neighbours a
+                    // little each iteration until the field flips, and round again).
+                    if !search.undone[t] {
+                        new_step = (step * TUNING.rprop_grow).min(max_step);
+                    }
                 } else {
                     new_step = (step * TUNING.rprop_shrink).max(min_step);
                     applied = 0;
@@ -895,6 +909,7 @@ impl StraightLegHooks<'_> {
                     || (lowered && (search.raw[t] > 0 || search.held[t]) && near_bound);
                 // (at the smallest step a sample whose field still flips moves by less
                 // than the loop's waist tolerance: at rest, `TUNING.rprop_min_step`)
+                search.undone[t] = search.raw[t] < 0 && raised;
                 let at_smallest_step = search.step[t] <= min_step * (1.0 + 1e-9);
                 let at_rest = (search.raw[t] == 0
                     || at_smallest_step
