@@ -532,7 +532,7 @@ impl<'a> StraightLegHooks<'a> {
     ///   clamp: the waist at the highest z every leg reaches less the height margin).
     ///   A sample's step grows by `rprop_grow` while the sign of its z field holds
     ///   (unless the closing undid its last descent, where it stays: hoap1's default
-    ///   request at `zmp_sweep` 0.0275 to 0.03 m cycled with a period of about 6
+    ///   request at `zmp_sweep` 0.0272 to 0.03 m cycled with a period of about 6
     ///   iterations and fell back to the reach ladder) and shrinks by `rprop_shrink`
     ///   where it flips, that iteration's move then skipped (iRprop-), and once where
     ///   it comes to rest after moving; the steps stay within [`rprop_min_step`,
