@@ -669,6 +669,17 @@ mod tests {
             zmp_sweeps: None,
         };
         assert_eq!(run(&args), 2);
+        // the same for `--zmp-sweeps`: a sweep beyond half the sole, and a word
+        let args = SweepArgs {
+            zmp_sweeps: Some(crate::cli::sweep_zmp::parse_zmp_sweeps("0.01,0.06").unwrap()),
+            bends: parse_bends("40").unwrap(),
+            ..args
+        };
+        assert_eq!(run(&args), 2);
+        let e = crate::cli::Cli::try_parse_from(["gaitplan", "sweep", "--zmp-sweeps", "0.01,x"])
+            .unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        assert!(e.to_string().contains("--zmp-sweeps"), "{e}");
     }
 
     /// Bisection on a monotone synthetic saving, 30 (b - 12.3) / b percent: zero at
