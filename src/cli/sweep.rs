@@ -14,7 +14,7 @@ use super::plan::{print_validation, read_request, select_model};
 use super::table::render;
 use crate::gait::output::{Metrics, Stage};
 use crate::gait::planner;
-use crate::gait::robot::model::Model;
+use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::Method;
 use crate::request::{PlanOptions, PlanRequest};
 use serde::Serialize;
@@ -296,6 +296,22 @@ pub fn plan_row(model: &Model, req: &PlanRequest, bend_deg: f64) -> Row {
             error: Some(e),
         },
     }
+}
+
+/// Index of the hip roll joint in a leg chain (`LegChain::q_indices`).
+pub const HIP_ROLL: usize = 1;
+/// Index of the knee in a leg chain.
+pub const KNEE: usize = 3;
+
+/// Both legs' energy per cycle at c of leg-chain joint `k` (e.g. [`KNEE`]), J; `None`
+/// without a walking cycle.
+pub fn legs_joint_energy(model: &Model, m: &Metrics, k: usize) -> Option<f64> {
+    let per_joint = m.joint_energy_per_cycle_j.as_ref()?;
+    let names = model.joint_names();
+    Side::BOTH
+        .iter()
+        .map(|&s| per_joint.get(&names[model.leg(s).q_indices[k]]).copied())
+        .sum()
 }
 
 /// Plans `req`; its metrics, or why it is invalid or failed (and in which stage).

@@ -5,10 +5,12 @@
 //! attitude, whose baseline is the reference of `total_vs_fixed_baseline_pct` and
 //! `hip_roll_energy_vs_fixed_baseline_pct` (`1 - x / fixed baseline`).
 
-use super::sweep::{Figures, parse_degree_list, plan_metrics, saving_percent};
+use super::sweep::{
+    Figures, HIP_ROLL, legs_joint_energy, parse_degree_list, plan_metrics, saving_percent,
+};
 use super::table::render;
 use crate::gait::output::Metrics;
-use crate::gait::robot::model::{Model, Side};
+use crate::gait::robot::model::Model;
 use crate::gait::spec::{Method, SwingPath, WaistRoll};
 use crate::request::{PlanOptions, PlanRequest};
 use serde::Serialize;
@@ -78,16 +80,6 @@ pub fn request_with_roll(req: &PlanRequest, limit_deg: f64) -> PlanRequest {
     r
 }
 
-/// Both hip roll joints' energy per cycle, J.
-fn hip_roll_energy(model: &Model, m: &Metrics) -> Option<f64> {
-    let per_joint = m.joint_energy_per_cycle_j.as_ref()?;
-    let names = model.joint_names();
-    Side::BOTH
-        .iter()
-        .map(|&s| per_joint.get(&names[model.leg(s).q_indices[1]]).copied())
-        .sum()
-}
-
 /// The sweep over `limits` for `req` on `model` (the fixed attitude is planned too,
 /// as the reference, when 0 is not among the limits).
 pub fn sweep_roll(model: &Model, req: &PlanRequest, limits: &[f64]) -> RollSweepReport {
@@ -107,7 +99,7 @@ pub fn sweep_roll(model: &Model, req: &PlanRequest, limits: &[f64]) -> RollSweep
     let fixed_base = fixed_metrics.and_then(|m| m.baseline.as_deref());
     let bend = fixed_metrics.map(|m| m.baseline_knee_bend_deg);
     let fixed_energy = fixed_base.and_then(|b| b.energy_per_cycle_j);
-    let fixed_hip = fixed_base.and_then(|b| hip_roll_energy(model, b));
+    let fixed_hip = fixed_base.and_then(|b| legs_joint_energy(model, b, HIP_ROLL));
     let rows = planned
         .into_iter()
         .map(|(limit, result)| match result {
@@ -115,7 +107,7 @@ pub fn sweep_roll(model: &Model, req: &PlanRequest, limits: &[f64]) -> RollSweep
                 let base_hip = m
                     .baseline
                     .as_deref()
-                    .and_then(|b| hip_roll_energy(model, b));
+                    .and_then(|b| legs_joint_energy(model, b, HIP_ROLL));
                 RollRow {
                     waist_roll_limit_deg: limit,
                     waist_roll_max_deg: Some(m.waist_roll_max_deg),

@@ -6,10 +6,12 @@
 //! (README, "What bounds the knees' saving"), and a wider sweep puts the COG further
 //! back there, so the two legs share the reach.
 
-use super::sweep::{Figures, Saving, Unit, parse_number_list, plan_metrics};
+use super::sweep::{
+    Figures, KNEE, Saving, Unit, legs_joint_energy, parse_number_list, plan_metrics,
+};
 use super::table::render;
 use crate::gait::output::Metrics;
-use crate::gait::robot::model::{Model, Side};
+use crate::gait::robot::model::Model;
 use crate::gait::spec::Method;
 use crate::request::{PlanOptions, PlanRequest};
 use serde::Serialize;
@@ -75,16 +77,6 @@ pub fn request_with_sweep(req: &PlanRequest, sweep_m: f64) -> PlanRequest {
     r
 }
 
-/// Both knees' energy per cycle at c, J (the knee is joint 4 of each leg chain).
-fn knees_energy(model: &Model, m: &Metrics) -> Option<f64> {
-    let per_joint = m.joint_energy_per_cycle_j.as_ref()?;
-    let names = model.joint_names();
-    Side::BOTH
-        .iter()
-        .map(|&s| per_joint.get(&names[model.leg(s).q_indices[3]]).copied())
-        .sum()
-}
-
 /// The row of one sweep value from its plan's metrics, or why it failed.
 fn row(model: &Model, sweep_m: f64, result: Result<Metrics, String>) -> ZmpRow {
     match result {
@@ -94,8 +86,12 @@ fn row(model: &Model, sweep_m: f64, result: Result<Metrics, String>) -> ZmpRow {
                 zmp_sweep_m: sweep_m,
                 height_search: m.height_search.clone(),
                 figures: Figures::of(&m),
-                knees_energy_per_cycle_j: base
-                    .map(|b| Saving::of(knees_energy(model, b), knees_energy(model, &m))),
+                knees_energy_per_cycle_j: base.map(|b| {
+                    Saving::of(
+                        legs_joint_energy(model, b, KNEE),
+                        legs_joint_energy(model, &m, KNEE),
+                    )
+                }),
                 knee_straight_spells_per_cycle: m.knee_straight_spells_per_cycle,
                 zmp_error_max_m: Some(m.zmp_error_max_m),
                 zmp_margin_min_m: Some(m.zmp_margin_min_m),
