@@ -298,10 +298,7 @@ pub fn plan_row(model: &Model, req: &PlanRequest, bend_deg: f64) -> Row {
     }
 }
 
-/// Index of the hip roll joint in a leg chain (`LegChain::q_indices`).
-pub const HIP_ROLL: usize = 1;
-/// Index of the knee in a leg chain.
-pub const KNEE: usize = 3;
+pub use crate::gait::robot::model::{HIP_ROLL, KNEE};
 
 /// Both legs' energy per cycle at c of leg-chain joint `k` (e.g. [`KNEE`]), J; `None`
 /// without a walking cycle.

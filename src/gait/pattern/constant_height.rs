@@ -20,7 +20,7 @@ use crate::gait::evaluation::metrics::kinematic_metrics;
 use crate::gait::output::{
     FeetPoses, Metrics, PerLeg, PlanError, PlanOutput, ProgressFn, Sample, Stage, Trajectory,
 };
-use crate::gait::robot::kinematics::BodySet;
+use crate::gait::robot::kinematics::{BodySet, JointTrig};
 use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::{PlanSpec, SwingPath, WaistRoll};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
@@ -274,6 +274,7 @@ pub fn with_ramps(
         ext_in.waist_rot.push(waist.rotation);
         ext.waist[i] = waist;
         ext.q_leg[i] = q;
+        ext.trig_leg[i] = q.map(|q| JointTrig::of(&q));
         ext.knee_straight[i] = [u == 0.0; 2];
     };
     for j in 0..r {
@@ -294,6 +295,7 @@ pub fn with_ramps(
         ext_in.waist_rot.push(inputs.waist_rot[t]);
         ext.waist[i] = state.waist[t];
         ext.q_leg[i] = state.q_leg[t];
+        ext.trig_leg[i] = state.trig_leg[t];
         ext.knee_straight[i] = state.knee_straight[t];
         ext.hip_ankle[i] = state.hip_ankle[t];
         ext.cog_target[i] = state.cog_target[t];

@@ -26,9 +26,10 @@ use crate::gait::output::{
     IterationRecord, PlanError, Progress, ProgressFn, Stage, StopReason, Support,
 };
 use crate::gait::robot::kinematics::{
-    BodySet, JointTrig, NBODIES, NUMERIC_IK_TOL_M, NUMERIC_IK_TOL_RAD, leg_ik_trig, max_waist_z,
+    BodySet, JointTrig, LegFrame, NBODIES, NUMERIC_IK_TOL_M, NUMERIC_IK_TOL_RAD,
+    leg_ik_trig_framed, max_waist_z,
 };
-use crate::gait::robot::model::{GRAVITY, Model, Side};
+use crate::gait::robot::model::{GRAVITY, KNEE, Model, Side};
 use crate::gait::robot::numeric_ik::{self, leg_ik_numeric};
 use crate::gait::spec::Smoothing;
 use crate::gait::tuning::TUNING;
@@ -153,8 +154,17 @@ pub struct LoopState {
     pub cog_target: Vec<[f64; 3]>,
     /// Solved waist (base) poses.
     pub waist: Vec<Isometry3<f64>>,
-    /// Leg joint values in model convention, [left, right][chain order], rad.
+    /// Leg joint values in model convention, [left, right][chain order], rad. While
+    /// [`run`] iterates, an analytic leg's entries other than the knee's (3) are not
+    /// formed (they would cost six atan2 a sample and iteration, and only the knee's
+    /// is read there): [`run`] forms them from [`Self::trig_leg`] before it returns.
     pub q_leg: Vec<[[f64; 6]; 2]>,
+    /// The cosines and sines of `q_leg`, [left, right]: what the body poses are
+    /// computed from (the analytic IK's own, no angles formed).
+    pub trig_leg: Vec<[JointTrig; 2]>,
+    /// Per sample, [left, right], the IK's view of the foot at the sample's waist
+    /// attitude (formed from the inputs when [`run`] starts).
+    pub leg_frames: Vec<[LegFrame; 2]>,
     /// Eq. 21 clamp active per leg.
     pub knee_straight: Vec<[bool; 2]>,
     /// Hip-ankle distance per leg, m.
@@ -188,6 +198,8 @@ impl LoopState {
             cog_target: cog0,
             waist: vec![Isometry3::identity(); n],
             q_leg: vec![[[0.0; 6]; 2]; n],
+            trig_leg: vec![[JointTrig::ZERO; 2]; n],
+            leg_frames: Vec::new(),
             knee_straight: vec![[false; 2]; n],
             hip_ankle: vec![[0.0; 2]; n],
             cog: vec![[0.0; 3]; n],
@@ -209,14 +221,40 @@ impl LoopState {
     pub fn is_empty(&self) -> bool {
         self.cog_target.is_empty()
     }
+
+    /// Sets leg `side` of sample `t` to joint cosines and sines `trig`: of an analytic
+    /// leg's joint values only the knee's is formed now, the rest when [`run`]
+    /// returns ([`Self::settle_angles`]). A numeric leg's `q_leg` is its own and must
+    /// be written already (`trig` its cosines and sines).
+    pub fn set_leg_trig(&mut self, model: &Model, t: usize, side: Side, trig: JointTrig) {
+        let s = side.index();
+        if model.leg(side).analytic_ik {
+            self.q_leg[t][s][KNEE] = trig.sin[KNEE].atan2(trig.cos[KNEE]);
+        }
+        self.trig_leg[t][s] = trig;
+    }
+
+    /// Forms every analytic leg's joint values from `trig_leg` (see `q_leg`).
+    pub fn settle_angles(&mut self, model: &Model) {
+        for side in Side::BOTH {
+            if !model.leg(side).analytic_ik {
+                continue;
+            }
+            let s = side.index();
+            for (q, trig) in self.q_leg.iter_mut().zip(&self.trig_leg) {
+                q[s] = trig[s].angles();
+            }
+        }
+    }
 }
 
 /// Extension points for straight-leg planning (DESIGN 1.4). Every method has a
 /// do-nothing default, which is constant-height planning.
 pub trait LoopHooks {
     /// After step 1 (waist and IK at every sample), before the ZMP. May change
-    /// `state.waist`, `state.q_leg` (e.g. a knee acceleration limit); return `true`
-    /// to have the body poses and COG re-evaluated from them.
+    /// `state.waist` and the legs' joints (by [`LoopState::set_leg_trig`]; e.g. a knee
+    /// acceleration limit); return `true` to have the body poses and COG re-evaluated
+    /// from them.
     fn after_kinematics(
         &mut self,
         _model: &Model,
@@ -396,16 +434,17 @@ fn first_loop(
     }
 }
 
-/// Body poses and COG of one posture: both legs by IK for `waist` and the feet. A leg
+/// Body poses and COG of one posture: both legs by IK for `waist` and the feet (in
+/// `frames`, of `waist`'s attitude). A leg
 /// with the analytic IK leaves its joint values in `trig` only (see
-/// [`settle_angles`]); a numeric one warm-starts from and writes `q`.
+/// [`LoopState::settle_angles`]); a numeric one warm-starts from and writes `q`.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_posture(
     model: &Model,
     bs: &BodySet,
     waist: &Isometry3<f64>,
-    feet: &[Isometry3<f64>; 2],
+    frames: &[LegFrame; 2],
     q: &mut [[f64; 6]; 2],
     trig: &mut [JointTrig; 2],
     straight: &mut [bool; 2],
@@ -415,11 +454,11 @@ fn evaluate_posture(
     for side in Side::BOTH {
         let s = side.index();
         let (t, knee_straight, d) = if model.leg(side).analytic_ik {
-            let sol = leg_ik_trig(model, side, waist, &feet[s]);
+            let sol = leg_ik_trig_framed(model, side, &frames[s], waist);
             (sol.trig, sol.knee_straight, sol.hip_ankle_distance)
         } else {
             // Warm-started from this sample's previous solution.
-            let sol = leg_ik_numeric(model, side, waist, &feet[s], &q[s]);
+            let sol = leg_ik_numeric(model, side, waist, &frames[s].ankle, &q[s]);
             q[s] = sol.q;
             (
                 JointTrig::of(&sol.q),
@@ -436,27 +475,13 @@ fn evaluate_posture(
     })
 }
 
-/// The joint values of the analytic legs from their cosines and sines, once a
-/// sample's waist is solved (the numeric legs' are in `q` already).
-fn settle_angles(model: &Model, trig: &[JointTrig; 2], q: &mut [[f64; 6]; 2]) {
-    for side in Side::BOTH {
-        if model.leg(side).analytic_ik {
-            q[side.index()] = trig[side.index()].angles();
-        }
-    }
-}
-
-/// Body poses from the waist and leg joints; returns the COG.
-#[inline]
-pub fn body_poses(
-    bs: &BodySet,
-    waist: &Isometry3<f64>,
-    q: &[[f64; 6]; 2],
-    poses: &mut [BodyPose],
-) -> Vector3<f64> {
-    body_poses_of(bs, waist, poses, |side, legp| {
-        bs.leg_poses(side, waist, &q[side.index()], legp)
-    })
+/// Both legs' [`LegFrame`]s at waist attitude `rot` and the feet's poses.
+pub fn leg_frames(
+    model: &Model,
+    rot: &UnitQuaternion<f64>,
+    feet: &[Isometry3<f64>; 2],
+) -> [LegFrame; 2] {
+    Side::BOTH.map(|side| LegFrame::new(model.leg(side), rot, &feet[side.index()]))
 }
 
 /// Body poses with `leg_poses(side, out)` giving each leg's carrier frames; returns
@@ -505,8 +530,8 @@ struct WaistSolver {
 
 impl WaistSolver {
     fn new(model: &Model, bs: &BodySet, inputs: &LoopInputs, target: &[f64; 3]) -> Self {
-        let feet = &inputs.feet[0];
         let rot = inputs.waist_rot[0];
+        let frames = leg_frames(model, &rot, &inputs.feet[0]);
         let mut q = [[0.0; 6]; 2];
         let mut trig = [JointTrig::ZERO; 2];
         let mut st = [false; 2];
@@ -516,7 +541,7 @@ impl WaistSolver {
         let mut eval = |p: &Vector3<f64>| {
             let w = Isometry3::from_parts(Translation3::from(*p), rot);
             evaluate_posture(
-                model, bs, &w, feet, &mut q, &mut trig, &mut st, &mut d, &mut poses,
+                model, bs, &w, &frames, &mut q, &mut trig, &mut st, &mut d, &mut poses,
             )
         };
         // Initial guess: the COG offset of a posture with the waist above the target.
@@ -614,7 +639,7 @@ fn kinematics_pass(
                 model,
                 bs,
                 &waist,
-                feet,
+                &state.leg_frames[t],
                 &mut state.q_leg[t],
                 &mut trig,
                 &mut state.knee_straight[t],
@@ -678,7 +703,9 @@ fn kinematics_pass(
             }
         }
         state.waist_jinv[t] = jinv;
-        settle_angles(model, &trig, &mut state.q_leg[t]);
+        for side in Side::BOTH {
+            state.set_leg_trig(model, t, side, trig[side.index()]);
+        }
         if !done && residual < COG_TOLERANCE {
             // Short of the loop's share but within DESIGN's 1e-7 m: the last posture
             // stands (where clamped, with its COG height as the target, as above).
@@ -775,14 +802,15 @@ fn check_legs_reach(
     Ok(())
 }
 
-/// Re-evaluates body poses and COG from `state.waist` and `state.q_leg`.
+/// Re-evaluates body poses and COG from `state.waist` and `state.trig_leg`.
 pub fn refresh_bodies(bs: &BodySet, state: &mut LoopState) {
     for t in 0..state.len() {
-        let cog = body_poses(
+        let (waist, trig) = (&state.waist[t], &state.trig_leg[t]);
+        let cog = body_poses_of(
             bs,
-            &state.waist[t],
-            &state.q_leg[t],
+            waist,
             &mut state.poses[t * NBODIES..(t + 1) * NBODIES],
+            |side, legp| bs.leg_poses_trig(side, waist, &trig[side.index()], legp),
         );
         state.cog[t] = cog.into();
     }
@@ -822,6 +850,27 @@ fn smoothing_bias_bound(cog_target: &[[f64; 3]], dt: f64, smoothing_k: f64) -> f
 /// state holds the last evaluated trajectory (X_g^iterations with its waist, joints,
 /// COG and ZMP).
 pub fn run(
+    model: &Model,
+    bs: &BodySet,
+    inputs: &LoopInputs,
+    state: &mut LoopState,
+    cfg: &LoopConfig,
+    hooks: &mut dyn LoopHooks,
+    progress: &mut ProgressFn,
+) -> Result<LoopOutcome, PlanError> {
+    state.leg_frames.clear();
+    state.leg_frames.extend(
+        (0..inputs.len()).map(|t| leg_frames(model, &inputs.waist_rot[t], &inputs.feet[t])),
+    );
+    let outcome = iterate(model, bs, inputs, state, cfg, hooks, progress);
+    // (on an error too: a caller may plan on from this state)
+    state.settle_angles(model);
+    outcome
+}
+
+/// [`run`]'s iterations; an analytic leg's joint values are left unformed but for
+/// the knee's (see [`LoopState::q_leg`]).
+fn iterate(
     model: &Model,
     bs: &BodySet,
     inputs: &LoopInputs,
@@ -1146,5 +1195,61 @@ mod tests {
             .map(|t| (Vector3::from(state.cog[t]) - Vector3::from(state.cog_target[t])).norm())
             .fold(0.0, f64::max);
         assert!(worst < tol, "{worst:e} m against {tol:e}");
+    }
+
+    /// What [`run`] returns is a posture of the whole model: though an analytic leg's
+    /// joint values are formed only when it returns (but for the knee), the full
+    /// model's forward kinematics of every sample's waist and `q_leg` puts both feet
+    /// where the inputs command them (1e-12 m, 1e-9 rad) and the COG where the loop
+    /// computed it (1e-12 m). The run is cut short at 3 iterations, so that it also
+    /// returns from within the iterations.
+    #[test]
+    fn the_returned_joint_values_are_the_solved_posture() {
+        use crate::gait::output::Stage;
+        use crate::gait::pattern::constant_height::{constant_height_config, prepare, sway_state};
+        use crate::gait::robot::model::{Data, center_of_gravity, forward_kinematics};
+        let m = crate::gait::robot::hoap1::model();
+        let spec = crate::request::PlanRequest::default_request()
+            .resolve(&m)
+            .unwrap();
+        let prepared = prepare(&m, &spec, crate::gait::spec::SwingPath::Standard).unwrap();
+        let mut cfg = constant_height_config(&spec, Stage::Baseline);
+        cfg.max_iterations = 3;
+        cfg.tolerance = 0.0;
+        let mut state = sway_state(&prepared, spec.options.com_height);
+        run(
+            &m,
+            &prepared.bodies,
+            &prepared.inputs,
+            &mut state,
+            &cfg,
+            &mut NoHooks,
+            &mut |_| true,
+        )
+        .unwrap();
+        let mut d = Data::new(&m);
+        let mut q = m.home.clone();
+        let (mut foot_m, mut foot_rad, mut cog_m) = (0.0f64, 0.0f64, 0.0f64);
+        for t in (0..state.len()).step_by(7) {
+            for side in Side::BOTH {
+                let leg = m.leg(side);
+                for k in 0..6 {
+                    q[leg.q_indices[k]] = state.q_leg[t][side.index()][k];
+                }
+            }
+            forward_kinematics(&m, &mut d, &state.waist[t], &q);
+            for side in Side::BOTH {
+                let got = d.link_pose[m.leg(side).foot_link];
+                let want = prepared.inputs.feet[t][side.index()];
+                foot_m = foot_m.max((got.translation.vector - want.translation.vector).norm());
+                foot_rad = foot_rad.max(got.rotation.angle_to(&want.rotation));
+            }
+            let cog = center_of_gravity(&m, &d);
+            cog_m = cog_m.max((cog - Vector3::from(state.cog[t])).norm());
+        }
+        assert!(
+            foot_m < 1e-12 && foot_rad < 1e-9 && cog_m < 1e-12,
+            "feet {foot_m:e} m, {foot_rad:e} rad; COG {cog_m:e} m"
+        );
     }
 }

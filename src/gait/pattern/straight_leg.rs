@@ -78,7 +78,10 @@ use crate::gait::output::{
     BaselineOutput, Metrics, PlanError, PlanOutput, Progress, ProgressFn, Stage, Support,
     Trajectory,
 };
-use crate::gait::robot::kinematics::{BodySet, NBODIES, max_waist_z, solve_leg, solve_leg_trig};
+use crate::gait::robot::kinematics::{
+    BodySet, JointTrig, LegFrame, NBODIES, leg_ik_trig, leg_ik_trig_framed, max_waist_z, solve_leg,
+    solve_leg_trig,
+};
 use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::{HeightSearch, KneeIndex, OptionsSpec, PlanSpec, SwingPath};
 use crate::gait::tuning::TUNING;
@@ -612,7 +615,7 @@ impl<'a> StraightLegHooks<'a> {
             search.wants_lower[t] = wants;
             if !held {
                 let waist = state.waist[t];
-                let feet = &inputs.feet[t];
+                let frames = &state.leg_frames[t];
                 let seed = state.q_leg[t];
                 let zmp_ref = inputs.zmp_ref[t];
                 let top = all_reach - margin;
@@ -638,7 +641,7 @@ impl<'a> StraightLegHooks<'a> {
                     let posture = if dx == 0.0 && dz == 0.0 {
                         self.solved_posture(state, t)
                     } else {
-                        self.posture(&p, feet, &seed).ok()?
+                        self.posture(&p, frames, &seed).ok()?
                     };
                     self.index(which, &posture, t, support, zmp_ref)
                 });
@@ -698,7 +701,7 @@ impl<'a> StraightLegHooks<'a> {
     fn posture(
         &self,
         waist: &Isometry3<f64>,
-        feet: &[Isometry3<f64>; 2],
+        frames: &[LegFrame; 2],
         seed: &[[f64; 6]; 2],
     ) -> Result<Posture, PlanError> {
         let bs = self.bodies;
@@ -707,23 +710,27 @@ impl<'a> StraightLegHooks<'a> {
         let mut knee = [(Vector3::zeros(), Vector3::zeros()); 2];
         let mut lower = [[(0.0, Vector3::zeros()); 3]; 2];
         let mut straight = [false; 2];
-        let mut frames = [Isometry3::identity(); 6];
+        let mut carriers = [Isometry3::identity(); 6];
         for side in Side::BOTH {
             let s = side.index();
-            let sol = solve_leg_trig(self.model, side, waist, &feet[s], &seed[s])?;
+            let sol = if self.model.leg(side).analytic_ik {
+                leg_ik_trig_framed(self.model, side, &frames[s], waist)
+            } else {
+                solve_leg_trig(self.model, side, waist, &frames[s].ankle, &seed[s])?
+            };
             straight[s] = sol.knee_straight;
-            bs.leg_poses_trig(side, waist, &sol.trig, &mut frames);
+            bs.leg_poses_trig(side, waist, &sol.trig, &mut carriers);
             for k in 0..6 {
                 let body = &bs.bodies[1 + 6 * s + k];
-                let c = frames[k].transform_point(&body.com.into()).coords;
+                let c = carriers[k].transform_point(&body.com.into()).coords;
                 moment += body.mass * c;
                 if k >= 3 {
                     lower[s][k - 3] = (body.mass, c);
                 }
             }
             knee[s] = (
-                frames[3].translation.vector,
-                frames[3].rotation * bs.axis[s][3].into_inner(),
+                carriers[3].translation.vector,
+                carriers[3].rotation * bs.axis[s][3].into_inner(),
             );
         }
         Ok(Posture {
@@ -1102,10 +1109,22 @@ impl StraightLegHooks<'_> {
         let waist = Isometry3::from_parts(Translation3::from(w), inputs.waist_rot[t]);
         for side in Side::BOTH {
             let s = side.index();
-            let sol = solve_leg(model, side, &waist, &inputs.feet[t][s], &state.q_leg[t][s])?;
-            state.q_leg[t][s] = sol.q;
-            state.knee_straight[t][s] = sol.knee_straight;
-            state.hip_ankle[t][s] = sol.hip_ankle_distance;
+            let feet = &inputs.feet[t][s];
+            let (trig, knee_straight, hip_ankle) = if model.leg(side).analytic_ik {
+                let sol = leg_ik_trig(model, side, &waist, feet);
+                (sol.trig, sol.knee_straight, sol.hip_ankle_distance)
+            } else {
+                let sol = solve_leg(model, side, &waist, feet, &state.q_leg[t][s])?;
+                state.q_leg[t][s] = sol.q;
+                (
+                    JointTrig::of(&sol.q),
+                    sol.knee_straight,
+                    sol.hip_ankle_distance,
+                )
+            };
+            state.set_leg_trig(model, t, side, trig);
+            state.knee_straight[t][s] = knee_straight;
+            state.hip_ankle[t][s] = hip_ankle;
         }
         state.waist[t] = waist;
         Ok(true)
@@ -1835,7 +1854,7 @@ mod tests {
         for t in (0..p.state.len()).step_by(37) {
             let solved = hooks.solved_posture(&p.state, t);
             let fresh = hooks
-                .posture(&p.state.waist[t], &inputs.feet[t], &p.state.q_leg[t])
+                .posture(&p.state.waist[t], &p.state.leg_frames[t], &p.state.q_leg[t])
                 .unwrap();
             assert_relative_eq!(solved.cog, fresh.cog, epsilon = 1e-9);
             for s in 0..2 {

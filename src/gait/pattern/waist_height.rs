@@ -14,6 +14,14 @@
 //!
 //! Units: m, s; "per sample^2" where a curvature is given on the sample grid.
 
+/// Scratch space of [`lower_parabolic_envelope`].
+#[derive(Clone, Debug, Default)]
+pub struct EnvelopeScratch {
+    vertex: Vec<usize>,
+    bounds: Vec<f64>,
+    keys: Vec<f64>,
+}
+
 /// `out[t] = min_s f[s] + a (t - s)^2` over all samples s, exactly, in O(n)
 /// (Felzenszwalb and Huttenlocher's lower envelope of parabolas). `a > 0` per
 /// sample^2. The scratch vectors are resized as needed.
@@ -21,34 +29,46 @@ pub fn lower_parabolic_envelope(
     f: &[f64],
     a: f64,
     out: &mut Vec<f64>,
-    vertex: &mut Vec<usize>,
-    bounds: &mut Vec<f64>,
+    scratch: &mut EnvelopeScratch,
 ) {
     let n = f.len();
     out.clear();
     if n == 0 {
         return;
     }
+    let EnvelopeScratch {
+        vertex,
+        bounds,
+        keys,
+    } = scratch;
     vertex.clear();
     vertex.resize(n, 0);
     bounds.clear();
     bounds.resize(n + 1, 0.0);
-    let key = |q: usize| f[q] + a * (q * q) as f64;
+    // key[q] = f[q] + a q^2: the parabola of vertex q is key[q] - 2 a q t + a t^2, so
+    // two parabolas cross at t = (key[q] - key[v]) / (2 a (q - v)).
+    keys.clear();
+    keys.extend(f.iter().enumerate().map(|(q, &fq)| fq + a * (q * q) as f64));
     let mut k = 0usize;
     vertex[0] = 0;
     bounds[0] = f64::NEG_INFINITY;
     bounds[1] = f64::INFINITY;
     for q in 1..n {
-        let mut s;
+        let key_q = keys[q];
+        // Pop the vertices whose parabola q's hides: those it crosses at or before
+        // where they took over (`bounds[k]`), compared without the division (the
+        // denominator 2 a (q - v) is positive).
+        let mut den;
         loop {
             let v = vertex[k];
-            s = (key(q) - key(v)) / (2.0 * a * (q - v) as f64);
-            if s <= bounds[k] && k > 0 {
+            den = 2.0 * a * (q - v) as f64;
+            if k > 0 && key_q - keys[v] <= bounds[k] * den {
                 k -= 1;
             } else {
                 break;
             }
         }
+        let s = (key_q - keys[vertex[k]]) / den;
         k += 1;
         vertex[k] = q;
         bounds[k] = s;
@@ -70,8 +90,7 @@ pub fn lower_parabolic_envelope(
 pub struct HeightScratch {
     a: Vec<f64>,
     b: Vec<f64>,
-    vertex: Vec<usize>,
-    bounds: Vec<f64>,
+    envelope: EnvelopeScratch,
 }
 
 /// Samples per input sample at which [`opening`] works: the parabolas' vertices lie on
@@ -102,23 +121,11 @@ pub fn opening(x: &mut [f64], a: f64, scratch: &mut HeightScratch) {
     }
     scratch.b.push(x[n - 1]);
     // erosion: min_s x[s] + a (t-s)^2
-    lower_parabolic_envelope(
-        &scratch.b,
-        fine_a,
-        &mut scratch.a,
-        &mut scratch.vertex,
-        &mut scratch.bounds,
-    );
+    lower_parabolic_envelope(&scratch.b, fine_a, &mut scratch.a, &mut scratch.envelope);
     // dilation of the erosion: max_s e[s] - a (t-s)^2 = -min_s (-e[s] + a (t-s)^2)
     scratch.b.clear();
     scratch.b.extend(scratch.a.iter().map(|v| -v));
-    lower_parabolic_envelope(
-        &scratch.b,
-        fine_a,
-        &mut scratch.a,
-        &mut scratch.vertex,
-        &mut scratch.bounds,
-    );
+    lower_parabolic_envelope(&scratch.b, fine_a, &mut scratch.a, &mut scratch.envelope);
     for (t, v) in x.iter_mut().enumerate() {
         *v = v.min(-scratch.a[t * up]);
     }
@@ -185,15 +192,15 @@ mod tests {
         let f: Vec<f64> = (0..200)
             .map(|i| ((i * 7919) % 101) as f64 * 1e-3 + (i as f64 * 0.05).sin())
             .collect();
-        let (mut out, mut v, mut b) = (vec![], vec![], vec![]);
+        let (mut out, mut scratch) = (vec![], EnvelopeScratch::default());
         for a in [1e-4, 0.01, 1.0, 50.0] {
-            lower_parabolic_envelope(&f, a, &mut out, &mut v, &mut b);
+            lower_parabolic_envelope(&f, a, &mut out, &mut scratch);
             let brute = brute_envelope(&f, a);
             for t in 0..f.len() {
                 assert_relative_eq!(out[t], brute[t], epsilon = 1e-12);
             }
         }
-        lower_parabolic_envelope(&[3.0], 1.0, &mut out, &mut v, &mut b);
+        lower_parabolic_envelope(&[3.0], 1.0, &mut out, &mut scratch);
         assert_eq!(out, vec![3.0]);
     }
 

@@ -176,10 +176,23 @@ fn leg_ik_trig_from_hip(
     hip: &Vector3<f64>,
     straight: bool,
 ) -> LegTrigSolution {
-    let (l1, l2) = (leg.thigh, leg.shank);
     let r = ankle
         .rotation
         .inverse_transform_vector(&(hip - ankle.translation.vector));
+    let relative = (waist.rotation.inverse() * ankle.rotation).to_rotation_matrix();
+    leg_ik_trig_local(leg, &r, relative.matrix(), straight)
+}
+
+/// The analytic IK from the hip centre `r` in the ankle frame (m) and the ankle's
+/// attitude in the waist frame, `relative` = R_waist^T R_ankle.
+#[inline]
+fn leg_ik_trig_local(
+    leg: &LegChain,
+    r: &Vector3<f64>,
+    relative: &Matrix3<f64>,
+    straight: bool,
+) -> LegTrigSolution {
+    let (l1, l2) = (leg.thigh, leg.shank);
     let l = r.norm();
     // Eq. 20 and 21: the cosine c of the angle between thigh and shank, clamped (beyond
     // reach, c < -1, the knee is straight). cos q4 = -c and sin q4 = sqrt((1 - c)(1 +
@@ -220,8 +233,7 @@ fn leg_ik_trig_from_hip(
     let (c5, s5) = (c45 * c4 + s45 * s4, s45 * c4 - c45 * s4);
     // P = R_waist^T R_ankle; Q = P Rx(-q6); M = Q Ry(gamma - beta), of which only
     // column 1 (= Q's) and M20, M22 are needed.
-    let p = (waist.rotation.inverse() * ankle.rotation).to_rotation_matrix();
-    let p = p.matrix();
+    let p = relative;
     let q_col1 = |i: usize| p[(i, 1)] * cx + p[(i, 2)] * sx;
     let (m01, m11, m21) = (q_col1(0), q_col1(1), q_col1(2));
     let q22 = p[(2, 2)] * cx - p[(2, 1)] * sx;
@@ -245,6 +257,60 @@ fn leg_ik_trig_from_hip(
         knee_straight,
         hip_ankle_distance: l,
     }
+}
+
+/// What the analytic leg IK needs of a sample besides the waist's position: the
+/// foot's pose against the waist's attitude. The loops solve a sample's legs at one
+/// waist attitude and foot pose many times (Newton steps, the index search's probes),
+/// so they form this once per sample and run ([`leg_ik_trig_framed`]).
+#[derive(Clone, Copy, Debug)]
+pub struct LegFrame {
+    /// The foot link's (ankle's) world pose.
+    pub ankle: Isometry3<f64>,
+    /// R_ankle^T: world to ankle axes.
+    ankle_from_world: Matrix3<f64>,
+    /// R_ankle^T (R_waist hip_in_base - ankle position), m: the hip centre in the
+    /// ankle frame is `ankle_from_world * waist_position + hip_in_ankle`.
+    hip_in_ankle: Vector3<f64>,
+    /// R_waist^T R_ankle.
+    relative: Matrix3<f64>,
+}
+
+impl LegFrame {
+    pub fn new(
+        leg: &LegChain,
+        waist_rotation: &UnitQuaternion<f64>,
+        ankle: &Isometry3<f64>,
+    ) -> Self {
+        let ankle_from_world = ankle.rotation.inverse().to_rotation_matrix().into_inner();
+        let hip_offset = waist_rotation.transform_vector(&leg.hip_in_base);
+        LegFrame {
+            ankle: *ankle,
+            ankle_from_world,
+            hip_in_ankle: ankle_from_world * (hip_offset - ankle.translation.vector),
+            relative: (waist_rotation.inverse() * ankle.rotation)
+                .to_rotation_matrix()
+                .into_inner(),
+        }
+    }
+}
+
+/// [`leg_ik_trig`] for an analytic leg at a waist of `frame`'s attitude: from the
+/// frame's parts where the leg's hip axes meet, otherwise by [`leg_ik_trig`] (whose
+/// hip centre turns with the yaw). The same solution to rounding.
+#[inline]
+pub fn leg_ik_trig_framed(
+    model: &Model,
+    side: Side,
+    frame: &LegFrame,
+    waist: &Isometry3<f64>,
+) -> LegTrigSolution {
+    let leg = model.leg(side);
+    if leg.hip_yaw_offset != Vector3::zeros() {
+        return leg_ik_trig(model, side, waist, &frame.ankle);
+    }
+    let r = frame.ankle_from_world * waist.translation.vector + frame.hip_in_ankle;
+    leg_ik_trig_local(leg, &r, &frame.relative, false)
 }
 
 /// Leg IK for any leg: the analytic solver where it applies, otherwise the numeric one
@@ -719,6 +785,44 @@ mod tests {
             "the cases must include straight knees, got {straight}"
         );
         assert!(worst < 1e-12, "largest joint difference {worst:e} rad");
+    }
+
+    /// [`leg_ik_trig_framed`], from a sample's [`LegFrame`] and the waist position,
+    /// is [`leg_ik_trig`]: every cosine and sine within 1e-13, the same knee state
+    /// (where the knee is not within 1e-12 of straight, where rounding may decide it)
+    /// and distance, over the workspace and at waist positions away from the one the
+    /// frame was formed at (the frame holds only the attitude).
+    #[test]
+    fn leg_ik_from_a_leg_frame_is_the_leg_ik() {
+        let m = hoap1::model();
+        let (mut worst, mut straight) = (0.0f64, 0);
+        for (i, (side, waist, ankle)) in workspace_cases(&m, 5_000).into_iter().enumerate() {
+            let frame = LegFrame::new(m.leg(side), &waist.rotation, &ankle);
+            let moved = Isometry3::from_parts(
+                Translation3::from(
+                    waist.translation.vector + Vector3::new(0.01, -0.004, 0.02) * (i as f64).sin(),
+                ),
+                waist.rotation,
+            );
+            let a = leg_ik_trig_framed(&m, side, &frame, &moved);
+            let b = leg_ik_trig(&m, side, &moved, &ankle);
+            let reach = m.leg(side).length();
+            if (b.hip_ankle_distance - reach).abs() > 1e-12 {
+                assert_eq!(a.knee_straight, b.knee_straight);
+            }
+            straight += usize::from(b.knee_straight);
+            assert!((a.hip_ankle_distance - b.hip_ankle_distance).abs() < 1e-15);
+            for k in 0..6 {
+                worst = worst
+                    .max((a.trig.cos[k] - b.trig.cos[k]).abs())
+                    .max((a.trig.sin[k] - b.trig.sin[k]).abs());
+            }
+        }
+        assert!(
+            straight > 10,
+            "the cases must include straight knees, got {straight}"
+        );
+        assert!(worst < 1e-13, "largest cosine or sine difference {worst:e}");
     }
 
     /// Leg IK cases over waists that pitch, roll and turn and feet across the

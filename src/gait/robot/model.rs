@@ -101,6 +101,11 @@ pub struct Link {
     pub parent_joint: Option<usize>,
 }
 
+/// Index of the hip roll joint in a leg chain's order ([`LegChain::joints`]).
+pub const HIP_ROLL: usize = 1;
+/// Index of the knee in a leg chain's order.
+pub const KNEE: usize = 3;
+
 /// One leg, from the base to the foot.
 ///
 /// The leg's joint values follow one canonical convention (DESIGN 1): hip yaw about +z,
