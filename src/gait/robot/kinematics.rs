@@ -210,19 +210,19 @@ fn leg_ik_trig_local(
     let ryz = r.z.signum() * h;
     // q6: cos q6 = r_z / h, sin q6 = r_y / h; Rx(-q6) takes (cos q6, -sin q6).
     let (c6, s6) = if h > 0.0 {
-        (r.z / h, r.y / h)
+        let inv = 1.0 / h;
+        (r.z * inv, r.y * inv)
     } else {
         (1.0, 0.0)
     };
     let (cx, sx) = (c6, -s6);
-    // Ry(gamma - beta) from the unit vectors of beta and gamma.
+    // Ry(gamma - beta) from the vectors of beta, (bx, by), and gamma, (ryz, r_x),
+    // whose length is l: cos = (b . g) / (|b| l), sin = (b x g) / (|b| l).
     let (cy, sy) = {
         let nb = (bx * bx + by * by).sqrt();
-        let ng = (r.x * r.x + ryz * ryz).sqrt();
-        if nb > 0.0 && ng > 0.0 {
-            let (cb, sb) = (bx / nb, by / nb);
-            let (cg, sg) = (ryz / ng, r.x / ng);
-            (cb * cg + sb * sg, cb * sg - sb * cg)
+        if nb > 0.0 && l > 0.0 {
+            let inv = 1.0 / (nb * l);
+            ((bx * ryz + by * r.x) * inv, (bx * r.x - by * ryz) * inv)
         } else {
             let (s, c) = (r.x.atan2(ryz) - by.atan2(bx)).sin_cos();
             (c, s)
@@ -239,13 +239,20 @@ fn leg_ik_trig_local(
     let q22 = p[(2, 2)] * cx - p[(2, 1)] * sx;
     let m20 = p[(2, 0)] * cy - q22 * sy;
     let m22 = p[(2, 0)] * sy + q22 * cy;
-    // The unit vector of atan2(y, x), (1, 0) for atan2(0, 0) = 0.
-    let unit = |y: f64, x: f64| {
-        let n = (x * x + y * y).sqrt();
-        if n > 0.0 { (x / n, y / n) } else { (1.0, 0.0) }
+    // The unit vector of atan2(y, x) given n = hypot(x, y), (1, 0) for atan2(0, 0) = 0.
+    let unit_of = |y: f64, x: f64, n: f64| {
+        if n > 0.0 {
+            let inv = 1.0 / n;
+            (x * inv, y * inv)
+        } else {
+            (1.0, 0.0)
+        }
     };
-    let (c1, s1) = unit(-m01, m11);
-    let (c2, s2) = unit(m21, (m01 * m01 + m11 * m11).sqrt());
+    let unit = |y: f64, x: f64| unit_of(y, x, (x * x + y * y).sqrt());
+    // (cos q2 = hypot(M01, M11), which q1's unit vector divides by)
+    let n1 = (m01 * m01 + m11 * m11).sqrt();
+    let (c1, s1) = unit_of(-m01, m11, n1);
+    let (c2, s2) = unit(m21, n1);
     let (c3, s3) = unit(-m20, m22);
     let canonical = [(c1, s1), (c2, s2), (c3, s3), (c4, s4), (c5, s5), (c6, s6)];
     // The model's axis signs: cos(sign q) = cos q, sin(sign q) = sign sin q.
