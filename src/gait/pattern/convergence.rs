@@ -1157,28 +1157,22 @@ mod tests {
         );
     }
 
-    /// The waist solve meets its accuracy at every sample: after a constant-height
-    /// loop at `tolerance: 1e-5` m on the default request (4,401 samples, so 2.3e-9 m a
-    /// sample, below the 1e-7 m bound), every sample's COG is within that of the
-    /// target it was solved for, and the loop converges below the tolerance.
-    #[test]
-    fn the_waist_solve_meets_the_tolerance_share_of_every_sample() {
+    /// A constant-height loop on hoap1's default request with `options` and its
+    /// configuration edited by `edit`: the inputs, the state it leaves and its outcome.
+    fn baseline_loop(
+        options: Option<crate::request::PlanOptions>,
+        edit: impl FnOnce(&mut LoopConfig),
+    ) -> (Model, LoopInputs, LoopState, LoopOutcome) {
         use crate::gait::output::Stage;
         use crate::gait::pattern::constant_height::{constant_height_config, prepare, sway_state};
-        assert_eq!(cog_tolerance(1e-3, 100), COG_TOLERANCE);
         let m = crate::gait::robot::hoap1::model();
         let mut r = crate::request::PlanRequest::default_request();
-        r.options = Some(crate::request::PlanOptions {
-            tolerance: Some(1e-5),
-            ..Default::default()
-        });
+        r.options = options;
         let spec = r.resolve(&m).unwrap();
         let prepared = prepare(&m, &spec, crate::gait::spec::SwingPath::Standard).unwrap();
-        let cfg = constant_height_config(&spec, Stage::Baseline);
+        let mut cfg = constant_height_config(&spec, Stage::Baseline);
+        edit(&mut cfg);
         let mut state = sway_state(&prepared, spec.options.com_height);
-        let n = state.len();
-        let tol = cog_tolerance(1e-5, n);
-        assert!((tol - 1e-5 / n as f64).abs() < 1e-20 && tol < COG_TOLERANCE);
         let out = run(
             &m,
             &prepared.bodies,
@@ -1189,6 +1183,24 @@ mod tests {
             &mut |_| true,
         )
         .unwrap();
+        (m, prepared.inputs, state, out)
+    }
+
+    /// The waist solve meets its accuracy at every sample: after a constant-height
+    /// loop at `tolerance: 1e-5` m on the default request (4,401 samples, so 2.3e-9 m a
+    /// sample, below the 1e-7 m bound), every sample's COG is within that of the
+    /// target it was solved for, and the loop converges below the tolerance.
+    #[test]
+    fn the_waist_solve_meets_the_tolerance_share_of_every_sample() {
+        assert_eq!(cog_tolerance(1e-3, 100), COG_TOLERANCE);
+        let options = crate::request::PlanOptions {
+            tolerance: Some(1e-5),
+            ..Default::default()
+        };
+        let (_, _, state, out) = baseline_loop(Some(options), |_| ());
+        let n = state.len();
+        let tol = cog_tolerance(1e-5, n);
+        assert!((tol - 1e-5 / n as f64).abs() < 1e-20 && tol < COG_TOLERANCE);
         assert!(out.converged, "{:?}", out.stop_reason);
         assert!(out.history.last().unwrap().correction_sum_m < 1e-5);
         let worst = (0..n)
@@ -1205,28 +1217,11 @@ mod tests {
     /// returns from within the iterations.
     #[test]
     fn the_returned_joint_values_are_the_solved_posture() {
-        use crate::gait::output::Stage;
-        use crate::gait::pattern::constant_height::{constant_height_config, prepare, sway_state};
         use crate::gait::robot::model::{Data, center_of_gravity, forward_kinematics};
-        let m = crate::gait::robot::hoap1::model();
-        let spec = crate::request::PlanRequest::default_request()
-            .resolve(&m)
-            .unwrap();
-        let prepared = prepare(&m, &spec, crate::gait::spec::SwingPath::Standard).unwrap();
-        let mut cfg = constant_height_config(&spec, Stage::Baseline);
-        cfg.max_iterations = 3;
-        cfg.tolerance = 0.0;
-        let mut state = sway_state(&prepared, spec.options.com_height);
-        run(
-            &m,
-            &prepared.bodies,
-            &prepared.inputs,
-            &mut state,
-            &cfg,
-            &mut NoHooks,
-            &mut |_| true,
-        )
-        .unwrap();
+        let (m, inputs, state, _) = baseline_loop(None, |cfg| {
+            cfg.max_iterations = 3;
+            cfg.tolerance = 0.0;
+        });
         let mut d = Data::new(&m);
         let mut q = m.home.clone();
         let (mut foot_m, mut foot_rad, mut cog_m) = (0.0f64, 0.0f64, 0.0f64);
@@ -1240,7 +1235,7 @@ mod tests {
             forward_kinematics(&m, &mut d, &state.waist[t], &q);
             for side in Side::BOTH {
                 let got = d.link_pose[m.leg(side).foot_link];
-                let want = prepared.inputs.feet[t][side.index()];
+                let want = inputs.feet[t][side.index()];
                 foot_m = foot_m.max((got.translation.vector - want.translation.vector).norm());
                 foot_rad = foot_rad.max(got.rotation.angle_to(&want.rotation));
             }

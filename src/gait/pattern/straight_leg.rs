@@ -79,7 +79,7 @@ use crate::gait::output::{
     Trajectory,
 };
 use crate::gait::robot::kinematics::{
-    BodySet, JointTrig, LegFrame, NBODIES, leg_ik_trig, leg_ik_trig_framed, max_waist_z, solve_leg,
+    BodySet, JointTrig, LegFrame, NBODIES, leg_ik_trig_framed, max_waist_z, solve_leg,
     solve_leg_trig,
 };
 use crate::gait::robot::model::{Model, Side};
@@ -1109,12 +1109,12 @@ impl StraightLegHooks<'_> {
         let waist = Isometry3::from_parts(Translation3::from(w), inputs.waist_rot[t]);
         for side in Side::BOTH {
             let s = side.index();
-            let feet = &inputs.feet[t][s];
+            let frame = &state.leg_frames[t][s];
             let (trig, knee_straight, hip_ankle) = if model.leg(side).analytic_ik {
-                let sol = leg_ik_trig(model, side, &waist, feet);
+                let sol = leg_ik_trig_framed(model, side, frame, &waist);
                 (sol.trig, sol.knee_straight, sol.hip_ankle_distance)
             } else {
-                let sol = solve_leg(model, side, &waist, feet, &state.q_leg[t][s])?;
+                let sol = solve_leg(model, side, &waist, &frame.ankle, &state.q_leg[t][s])?;
                 state.q_leg[t][s] = sol.q;
                 (
                     JointTrig::of(&sol.q),
