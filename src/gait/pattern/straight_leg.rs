@@ -1394,9 +1394,9 @@ pub fn plan_straight_leg_with(
             let report = hooks.search_report();
             // Knee shaping from the converged search.
             let mut knee_shaped = false;
-            if outcome.converged
-                && !probe.skip_knee_shaping
-                && let Some(shaped) = shape_knees(
+            let mut finished = None;
+            if outcome.converged && !probe.skip_knee_shaping {
+                let shaping = shape_knees(
                     model,
                     &prepared,
                     &spec.options,
@@ -1404,13 +1404,17 @@ pub fn plan_straight_leg_with(
                     &mut hooks,
                     &mut state,
                     &mut counting,
-                )?
-            {
-                outcome.append(shaped);
-                knee_shaped = true;
+                )?;
+                if let Some(shaped) = shaping.outcome {
+                    outcome.append(shaped);
+                    knee_shaped = true;
+                }
+                finished = Some(shaping.trajectory);
             }
-            let (mut traj, offset) =
-                finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?;
+            let (mut traj, offset) = match finished {
+                Some(trajectory) => trajectory?,
+                None => finish_trajectory(model, &prepared, &state, spec.options.ramp_s)?,
+            };
             check_joint_limits(model, &traj)?;
             let mut metrics = kinematic_metrics(
                 model,
@@ -1504,8 +1508,9 @@ pub fn plan_straight_leg_with(
 ///    may cost spells: hoap1's 4-step 1 s gait keeps 1.0 a cycle of 2.0).
 ///
 /// Returns that way's outcome. Where none does, `state` is the search's again and the
-/// result `None` (the plan is the search's, `metrics.knee_shaped: false`). Only
-/// cancellation is an error.
+/// outcome `None` (the plan is the search's, `metrics.knee_shaped: false`). Either way
+/// with the output trajectory of the state it leaves, which the ways' checks built.
+/// Only cancellation is an error.
 fn shape_knees(
     model: &Model,
     prepared: &Prepared,
@@ -1514,14 +1519,16 @@ fn shape_knees(
     hooks: &mut StraightLegHooks,
     state: &mut LoopState,
     progress: &mut ProgressFn,
-) -> Result<Option<LoopOutcome>, PlanError> {
+) -> Result<KneeShaping, PlanError> {
     let searched = state.clone();
     hooks.searched_z = state.waist.iter().map(|w| w.translation.vector.z).collect();
     let steps = prepared.timeline.footprints.len() - 2;
     let spells = |traj: &Trajectory| knee_straight_stats(model, traj, steps).1;
     // The spells a way must keep (all but the last way): the search's, up to 2.
-    let kept = finish_trajectory(model, prepared, state, options.ramp_s)
-        .map_or(0.0, |(traj, _)| spells(&traj))
+    let searched_trajectory = finish_trajectory(model, prepared, state, options.ramp_s);
+    let kept = searched_trajectory
+        .as_ref()
+        .map_or(0.0, |(traj, _)| spells(traj))
         .min(2.0);
     for (stage, keeps_spells) in [
         (HookStage::SmoothWaist(Blend::Following), true),
@@ -1543,24 +1550,40 @@ fn shape_knees(
         let accepted = match shaped {
             Err(PlanError::Cancelled) => return Err(PlanError::Cancelled),
             Ok(outcome) if outcome.converged => {
-                let within = check_knee_bounds(model, options, prepared.inputs.dt, &state.q_leg)
-                    .is_ok()
-                    && finish_trajectory(model, prepared, state, options.ramp_s).is_ok_and(
-                        |(traj, _)| {
-                            check_joint_limits(model, &traj).is_ok()
-                                && (!keeps_spells || spells(&traj) >= kept - 1e-9)
-                        },
-                    );
-                within.then_some(outcome)
+                let within_knees =
+                    check_knee_bounds(model, options, prepared.inputs.dt, &state.q_leg).is_ok();
+                within_knees
+                    .then(|| finish_trajectory(model, prepared, state, options.ramp_s).ok())
+                    .flatten()
+                    .filter(|(traj, _)| {
+                        check_joint_limits(model, traj).is_ok()
+                            && (!keeps_spells || spells(traj) >= kept - 1e-9)
+                    })
+                    .map(|trajectory| (outcome, trajectory))
             }
             Ok(_) | Err(_) => None,
         };
-        if accepted.is_some() {
-            return Ok(accepted);
+        if let Some((outcome, trajectory)) = accepted {
+            return Ok(KneeShaping {
+                outcome: Some(outcome),
+                trajectory: Ok(trajectory),
+            });
         }
         *state = searched.clone();
     }
-    Ok(None)
+    Ok(KneeShaping {
+        outcome: None,
+        trajectory: searched_trajectory,
+    })
+}
+
+/// What [`shape_knees`] leaves.
+struct KneeShaping {
+    /// The accepted way's outcome; `None` where the search's plan stands.
+    outcome: Option<LoopOutcome>,
+    /// The output trajectory of the state it leaves and the timeline's offset in it
+    /// ([`finish_trajectory`]).
+    trajectory: Result<(Trajectory, f64), PlanError>,
 }
 
 /// The knee-shaping stage's promise (DESIGN 1.4): every knee's acceleration and jerk
