@@ -284,6 +284,8 @@ pub struct LegFrame {
 }
 
 impl LegFrame {
+    /// The frame of `leg` at waist attitude `waist_rotation` with its foot link at
+    /// `ankle` (world).
     pub fn new(
         leg: &LegChain,
         waist_rotation: &UnitQuaternion<f64>,
