@@ -78,10 +78,7 @@ use crate::gait::output::{
     BaselineOutput, Metrics, PlanError, PlanOutput, Progress, ProgressFn, Stage, Support,
     Trajectory,
 };
-use crate::gait::robot::kinematics::{
-    BodySet, JointTrig, LegFrame, NBODIES, leg_ik_trig_framed, max_waist_z, solve_leg,
-    solve_leg_trig,
-};
+use crate::gait::robot::kinematics::{BodySet, LegFrame, NBODIES, max_waist_z, solve_leg_framed};
 use crate::gait::robot::model::{Model, Side};
 use crate::gait::spec::{HeightSearch, KneeIndex, OptionsSpec, PlanSpec, SwingPath};
 use crate::gait::tuning::TUNING;
@@ -713,11 +710,8 @@ impl<'a> StraightLegHooks<'a> {
         let mut carriers = [Isometry3::identity(); 6];
         for side in Side::BOTH {
             let s = side.index();
-            let sol = if self.model.leg(side).analytic_ik {
-                leg_ik_trig_framed(self.model, side, &frames[s], waist)
-            } else {
-                solve_leg_trig(self.model, side, waist, &frames[s].ankle, &seed[s])?
-            };
+            // (a numeric leg's probe solution is not kept: the seed stays)
+            let sol = solve_leg_framed(self.model, side, &frames[s], waist, &mut seed[s].clone())?;
             straight[s] = sol.knee_straight;
             bs.leg_poses_trig(side, waist, &sol.trig, &mut carriers);
             for k in 0..6 {
@@ -1110,21 +1104,10 @@ impl StraightLegHooks<'_> {
         for side in Side::BOTH {
             let s = side.index();
             let frame = &state.leg_frames[t][s];
-            let (trig, knee_straight, hip_ankle) = if model.leg(side).analytic_ik {
-                let sol = leg_ik_trig_framed(model, side, frame, &waist);
-                (sol.trig, sol.knee_straight, sol.hip_ankle_distance)
-            } else {
-                let sol = solve_leg(model, side, &waist, &frame.ankle, &state.q_leg[t][s])?;
-                state.q_leg[t][s] = sol.q;
-                (
-                    JointTrig::of(&sol.q),
-                    sol.knee_straight,
-                    sol.hip_ankle_distance,
-                )
-            };
-            state.set_leg_trig(model, t, side, trig);
-            state.knee_straight[t][s] = knee_straight;
-            state.hip_ankle[t][s] = hip_ankle;
+            let sol = solve_leg_framed(model, side, frame, &waist, &mut state.q_leg[t][s])?;
+            state.set_leg_trig(model, t, side, sol.trig);
+            state.knee_straight[t][s] = sol.knee_straight;
+            state.hip_ankle[t][s] = sol.hip_ankle_distance;
         }
         state.waist[t] = waist;
         Ok(true)

@@ -353,19 +353,22 @@ pub fn solve_leg(
     Ok(sol)
 }
 
-/// [`solve_leg`] as cosines and sines: the analytic solver's own (no angles formed),
-/// or those of the numeric solution.
-pub fn solve_leg_trig(
+/// [`solve_leg`] as cosines and sines, from the sample's [`LegFrame`]: an analytic leg
+/// by [`leg_ik_trig_framed`] (`q` untouched: its angles are formed from the cosines
+/// and sines when needed), a numeric leg by the numeric IK warm-started from `q`, which
+/// then holds its solution (a miss is an error, as for [`solve_leg`]).
+pub fn solve_leg_framed(
     model: &Model,
     side: Side,
+    frame: &LegFrame,
     waist: &Isometry3<f64>,
-    ankle: &Isometry3<f64>,
-    seed: &[f64; 6],
+    q: &mut [f64; 6],
 ) -> Result<LegTrigSolution, PlanError> {
     if model.leg(side).analytic_ik {
-        return Ok(leg_ik_trig(model, side, waist, ankle));
+        return Ok(leg_ik_trig_framed(model, side, frame, waist));
     }
-    let sol = solve_leg(model, side, waist, ankle, seed)?;
+    let sol = solve_leg(model, side, waist, &frame.ankle, q)?;
+    *q = sol.q;
     Ok(LegTrigSolution {
         trig: JointTrig::of(&sol.q),
         knee_straight: sol.knee_straight,
