@@ -68,7 +68,7 @@ use super::convergence::{
 };
 use super::joint_limiter::{SeriesBounds, limit_series, peak_derivatives, raise_to_bounds};
 use super::waist_height::{HeightScratch, closing, opening, smooth_lower_envelope};
-use crate::gait::evaluation::dynamics::{add_dynamics, load_sharing};
+use crate::gait::evaluation::dynamics::{LoadSharing, add_dynamics, load_sharing};
 use crate::gait::evaluation::knee_index::{
     ksi_from_axis, kti_quasi_static_from_axis, weighted_by_share,
 };
@@ -288,6 +288,14 @@ pub struct SearchReport {
     pub stationary: bool,
 }
 
+/// One sample's ground for the knee indexes: its support, the reference ZMP on the
+/// ground (world, m) and how the feet share the load there.
+struct IndexGround {
+    support: Support,
+    zmp: Vector3<f64>,
+    sharing: LoadSharing,
+}
+
 /// The straight-leg extensions of the convergent calculation (DESIGN 1.4).
 pub struct StraightLegHooks<'a> {
     /// Which stage of the straight-leg plan the hooks serve.
@@ -295,8 +303,9 @@ pub struct StraightLegHooks<'a> {
     model: &'a Model,
     bodies: &'a BodySet,
     options: OptionsSpec,
-    /// Sole centres per sample, `[left, right]`, world.
-    soles: Vec<[Vector3<f64>; 2]>,
+    /// Per sample, what the knee indexes measure against (footsteps only, so formed
+    /// once, not at each index evaluation).
+    ground: Vec<IndexGround>,
     field_x: Vec<f64>,
     field_z: Vec<f64>,
     smoothed: Vec<f64>,
@@ -440,17 +449,22 @@ impl<'a> StraightLegHooks<'a> {
         inputs: &LoopInputs,
         options: &OptionsSpec,
     ) -> Self {
-        let soles = inputs
-            .feet
-            .iter()
-            .map(|f| {
-                [0, 1].map(|s| {
-                    f[s].transform_point(
-                        &Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth)
-                            .into(),
-                    )
-                    .coords
-                })
+        let sole_centre = Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth);
+        let ground = (0..inputs.feet.len())
+            .map(|t| {
+                let soles = inputs.feet[t].map(|f| f.transform_point(&sole_centre.into()).coords);
+                let ground_z = match inputs.support[t] {
+                    Support::Left => soles[0].z,
+                    Support::Right => soles[1].z,
+                    Support::Double => 0.5 * (soles[0].z + soles[1].z),
+                };
+                let [x, y] = inputs.zmp_ref[t];
+                let zmp = Vector3::new(x, y, ground_z);
+                IndexGround {
+                    support: inputs.support[t],
+                    zmp,
+                    sharing: load_sharing(inputs.support[t], &soles, &zmp),
+                }
             })
             .collect();
         StraightLegHooks {
@@ -458,7 +472,7 @@ impl<'a> StraightLegHooks<'a> {
             model,
             bodies,
             options: options.clone(),
-            soles,
+            ground,
             field_x: Vec::new(),
             field_z: Vec::new(),
             smoothed: Vec::new(),
@@ -614,7 +628,6 @@ impl<'a> StraightLegHooks<'a> {
                 let waist = state.waist[t];
                 let frames = &state.leg_frames[t];
                 let seed = state.q_leg[t];
-                let zmp_ref = inputs.zmp_ref[t];
                 let top = all_reach - margin;
                 let synthetic = search.synthetic;
                 // (the index moves by about its slope x step / L between points)
@@ -640,7 +653,7 @@ impl<'a> StraightLegHooks<'a> {
                     } else {
                         self.posture(&p, frames, &seed).ok()?
                     };
-                    self.index(which, &posture, t, support, zmp_ref)
+                    self.index(which, &posture, t)
                 });
                 dx = bx;
                 raw = if bz > 0.0 {
@@ -737,22 +750,12 @@ impl<'a> StraightLegHooks<'a> {
 
     /// The per-sample index of `options.index` for a posture (stance legs weighted by
     /// their load share with the ZMP at the reference). KTI quasi-statically.
-    fn index(
-        &self,
-        which: KneeIndex,
-        p: &Posture,
-        t: usize,
-        support: Support,
-        zmp_ref: [f64; 2],
-    ) -> Option<f64> {
-        let soles = &self.soles[t];
-        let ground_z = match support {
-            Support::Left => soles[0].z,
-            Support::Right => soles[1].z,
-            Support::Double => 0.5 * (soles[0].z + soles[1].z),
-        };
-        let zmp = Vector3::new(zmp_ref[0], zmp_ref[1], ground_z);
-        let sharing = load_sharing(support, soles, &zmp);
+    fn index(&self, which: KneeIndex, p: &Posture, t: usize) -> Option<f64> {
+        let IndexGround {
+            support,
+            zmp,
+            sharing,
+        } = &self.ground[t];
         let mut v = [None; 2];
         for side in Side::BOTH {
             if !support.is_stance(side) {
@@ -762,14 +765,14 @@ impl<'a> StraightLegHooks<'a> {
             let (k, a) = &p.knee[s];
             let len = self.model.leg(side).length();
             v[s] = match which {
-                KneeIndex::Ksi => Some(ksi_from_axis(k, a, &p.cog, &zmp, &sharing.cop[s], len)),
+                KneeIndex::Ksi => Some(ksi_from_axis(k, a, &p.cog, zmp, &sharing.cop[s], len)),
                 KneeIndex::Kti => kti_quasi_static_from_axis(
                     k,
                     a,
                     p.lower[s],
                     self.bodies.total_mass(),
                     &p.cog,
-                    &zmp,
+                    zmp,
                     &sharing.cop[s],
                     sharing.share[s],
                     len,
@@ -807,13 +810,13 @@ impl<'a> StraightLegHooks<'a> {
     }
 
     /// Means of KSI and quasi-static KTI over the samples of `state`.
-    pub fn means(&self, inputs: &LoopInputs, state: &LoopState) -> (Option<f64>, Option<f64>) {
+    pub fn means(&self, state: &LoopState) -> (Option<f64>, Option<f64>) {
         let mut sums = [0.0; 2];
         let mut counts = [0usize; 2];
         for t in 0..state.len() {
             let p = self.solved_posture(state, t);
             for (i, which) in [KneeIndex::Ksi, KneeIndex::Kti].into_iter().enumerate() {
-                if let Some(v) = self.index(which, &p, t, inputs.support[t], inputs.zmp_ref[t]) {
+                if let Some(v) = self.index(which, &p, t) {
                     sums[i] += v;
                     counts[i] += 1;
                 }
@@ -1284,10 +1287,10 @@ impl LoopHooks for StraightLegHooks<'_> {
     fn index_means(
         &mut self,
         _model: &Model,
-        inputs: &LoopInputs,
+        _inputs: &LoopInputs,
         state: &LoopState,
     ) -> (Option<f64>, Option<f64>) {
-        self.means(inputs, state)
+        self.means(state)
     }
 }
 
