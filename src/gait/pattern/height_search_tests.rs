@@ -317,6 +317,26 @@ fn a_wide_zmp_sweep_converges_by_the_index_search() {
     assert!(mt.iterations <= 60, "{} iterations", mt.iterations);
 }
 
+/// A loose knee acceleration limit keeps the index search: the opening's downward
+/// acceleration is capped at `TUNING.opening_accel_max_g` x g. Uncapped, hoap1's
+/// default request at 5000 rad/s^2 (an opening of 0.33 g) made the search's ZMP error
+/// grow each iteration until a foot was out of reach, and the plan fell back to
+/// `reach:running_min_2` with a third of the knee saving. The limit stays live above
+/// the cap: the knee limits still take it, so the plan differs from 2000 rad/s^2's.
+#[test]
+fn a_loose_knee_acceleration_limit_keeps_the_index_search() {
+    let (_, loose) = index_plan(|o| o.knee_accel_limit = Some(5000.0));
+    let mt = &loose.metrics;
+    assert!(mt.converged, "{:?}", mt.stop_reason);
+    assert_eq!(mt.iterations_run, mt.iterations + 1, "a failed attempt ran");
+    let (_, looser_than_default) = index_plan(|o| o.knee_accel_limit = Some(2000.0));
+    let (d, at) = largest_difference(&waist_z(&loose), &waist_z(&looser_than_default));
+    assert!(
+        d > 1e-7,
+        "5000 and 2000 rad/s^2 give the same waist (sample {at})"
+    );
+}
+
 /// `metrics.height_clamp_share` is what its doc says: the share of samples whose waist
 /// is within twice the height margin of the stance legs' Eq. 21 reach at the last
 /// iteration, recomputed here from the search's plan (waist and ankles of each

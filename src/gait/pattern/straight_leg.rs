@@ -79,7 +79,7 @@ use crate::gait::output::{
     Trajectory,
 };
 use crate::gait::robot::kinematics::{BodySet, LegFrame, NBODIES, max_waist_z, solve_leg_framed};
-use crate::gait::robot::model::{Model, Side};
+use crate::gait::robot::model::{GRAVITY, Model, Side};
 use crate::gait::spec::{HeightSearch, KneeIndex, OptionsSpec, PlanSpec, SwingPath};
 use crate::gait::tuning::TUNING;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -254,10 +254,12 @@ pub use crate::gait::tuning::Envelope;
 /// (2 c theta_m), theta_m = sqrt(delta_m / c). Keeping that within
 /// `TUNING.knee_accel_share x knee_accel_limit` for the leg with the smallest c gives
 /// `A = knee_accel_share x knee_accel_limit x 2 sqrt(c delta_m)` (hoap1 at 500
-/// rad/s^2: 0.32 m/s^2).
+/// rad/s^2: 0.32 m/s^2), at most `TUNING.opening_accel_max_g` x g.
 pub fn opening_accel_limit(model: &Model, knee_accel_limit: f64) -> f64 {
     let c = near_straight_coefficient(model);
-    TUNING.knee_accel_share * knee_accel_limit * 2.0 * (c * TUNING.height_margin).sqrt()
+    let knee_bound =
+        TUNING.knee_accel_share * knee_accel_limit * 2.0 * (c * TUNING.height_margin).sqrt();
+    knee_bound.min(TUNING.opening_accel_max_g * GRAVITY)
 }
 
 /// The smaller of the two legs' c = L1 L2 / (2 (L1 + L2)), m: near full reach a leg
@@ -1906,6 +1908,11 @@ mod tests {
         );
         // and the knee is within the 2 deg of "straight" there
         assert!(bend(0.0).to_degrees() < 2.0, "{}", bend(0.0).to_degrees());
+        // A loose knee limit meets the cap (0.33 g uncapped at 5000 rad/s^2).
+        assert_eq!(
+            opening_accel_limit(&m, 5000.0),
+            TUNING.opening_accel_max_g * GRAVITY
+        );
     }
 
     // ---- the height search (issue 14) ----
