@@ -68,16 +68,16 @@ pub struct Tuning {
     pub knee_accel_share: f64,
     /// Largest downward acceleration of the opening's departures from full reach, share
     /// of g, whatever `knee_accel_share` x the knee limit allows: the x, y first loop
-    /// corrects the ZMP as if the height were constant (Eq. 19), so fast vertical
-    /// motion is left to the loop's corrections. On hoap1's default request at
-    /// `knee_accel_limit` 5000 rad/s^2 (an opening of 0.33 g) the index search's ZMP
-    /// error RMS grew from 0.09 to 22 mm in 5 iterations and the plan fell back to
-    /// `reach:running_min_2` (32.8 % knee saving against 49.8 %); at 2000 (0.13 g) it
-    /// took 51 iterations. Capped at 0.1 g both converge by the index search in 33 and
-    /// 39 iterations. Below the cap (hoap1 0.03 g, TALOS 0.06 g at the default 500
-    /// rad/s^2) it changes nothing. (`reach` there still falls back from 2000 rad/s^2
-    /// for another reason: its opening's knees then ask the knee drive for 5.45 N m
-    /// against its 5.3 N m rating.) Default 0.1.
+    /// corrects the ZMP as if the height were constant (Eqs. 13 to 15, A = z_c / g), so
+    /// fast vertical motion is left to the loop's corrections. On hoap1's default
+    /// request at `knee_accel_limit` 5000 rad/s^2 (an opening of 0.33 g) the index
+    /// search's ZMP error RMS grew from 0.09 to 22 mm in 5 iterations and the plan fell
+    /// back to `reach:running_min_2` (32.8 % knee saving against 49.8 %); at 2000 (0.13
+    /// g) it took 51 iterations. Capped at 0.1 g both converge by the index search,
+    /// 2000 in 33 iterations and 5000 in 39. Below the cap (hoap1 0.03 g, TALOS 0.06 g
+    /// at the default 500 rad/s^2) it changes nothing. (`reach` there still falls back
+    /// from 2000 rad/s^2 for another reason: its opening's knees then ask the knee
+    /// drive for 5.45 N m against its 5.3 N m rating.) Default 0.1.
     pub opening_accel_max_g: f64,
     /// Bounds of the measured COG rise per waist rise (the legs' links rise less than
     /// the waist). Default (0.5, 1.0).
