@@ -455,13 +455,26 @@ pub fn base_motion(traj: &Trajectory, i: usize) -> BaseMotion {
 
 /// World sole centres `[left, right]` from a sample's ankle poses.
 pub fn sole_centres(model: &Model, feet: &FeetPoses) -> [Vector3<f64>; 2] {
-    [feet.left, feet.right].map(|f| {
-        pose_xyz_rpy(&f)
-            .transform_point(
-                &Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth).into(),
-            )
-            .coords
-    })
+    [feet.left, feet.right].map(|f| sole_centre(model, &pose_xyz_rpy(&f)))
+}
+
+/// World sole centre of a foot whose ankle (foot link) frame is at `ankle`.
+pub fn sole_centre(model: &Model, ankle: &Isometry3<f64>) -> Vector3<f64> {
+    ankle
+        .transform_point(
+            &Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth).into(),
+        )
+        .coords
+}
+
+/// The height of the ground the ZMP lies on under `support`, m: the stance sole
+/// centre's, in double support the mean of both (`soles` as [`sole_centres`]).
+pub fn support_ground_z(support: Support, soles: &[Vector3<f64>; 2]) -> f64 {
+    match support {
+        Support::Left => soles[0].z,
+        Support::Right => soles[1].z,
+        Support::Double => 0.5 * (soles[0].z + soles[1].z),
+    }
 }
 
 /// The dynamics pass the planner runs after convergence: fills `tau`, `power`, `ksi`
@@ -564,11 +577,7 @@ fn sample_rnea(
 ) -> Result<GroundReaction, PlanError> {
     let soles = sole_centres(model, &sample.feet);
     let support = sample.support;
-    let ground_z = match support {
-        Support::Left => soles[0].z,
-        Support::Right => soles[1].z,
-        Support::Double => 0.5 * (soles[0].z + soles[1].z),
-    };
+    let ground_z = support_ground_z(support, &soles);
     let ground = forward_pass(model, dd, base, &sample.q, &sample.qd, &sample.qdd);
     let min_force = 1e-6 * model.total_mass * GRAVITY;
     if ground.force.z <= min_force {

@@ -68,7 +68,9 @@ use super::convergence::{
 };
 use super::joint_limiter::{SeriesBounds, limit_series, peak_derivatives, raise_to_bounds};
 use super::waist_height::{HeightScratch, closing, opening, smooth_lower_envelope};
-use crate::gait::evaluation::dynamics::{LoadSharing, add_dynamics, load_sharing};
+use crate::gait::evaluation::dynamics::{
+    LoadSharing, add_dynamics, load_sharing, sole_centre, support_ground_z,
+};
 use crate::gait::evaluation::knee_index::{
     ksi_from_axis, kti_quasi_static_from_axis, weighted_by_share,
 };
@@ -451,17 +453,11 @@ impl<'a> StraightLegHooks<'a> {
         inputs: &LoopInputs,
         options: &OptionsSpec,
     ) -> Self {
-        let sole_centre = Vector3::new(model.foot.center_offset_x, 0.0, -model.foot.sole_depth);
         let ground = (0..inputs.feet.len())
             .map(|t| {
-                let soles = inputs.feet[t].map(|f| f.transform_point(&sole_centre.into()).coords);
-                let ground_z = match inputs.support[t] {
-                    Support::Left => soles[0].z,
-                    Support::Right => soles[1].z,
-                    Support::Double => 0.5 * (soles[0].z + soles[1].z),
-                };
+                let soles = inputs.feet[t].map(|f| sole_centre(model, &f));
                 let [x, y] = inputs.zmp_ref[t];
-                let zmp = Vector3::new(x, y, ground_z);
+                let zmp = Vector3::new(x, y, support_ground_z(inputs.support[t], &soles));
                 IndexGround {
                     support: inputs.support[t],
                     zmp,
